@@ -1,0 +1,45 @@
+# perceptlab: every target builds .venv itself when it is missing or older than
+# environment.txt / pyproject.toml, so a fresh clone needs nothing else.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.perceptlab-stamp
+
+PROFILE ?= full
+NB      ?=
+DATA    ?=
+
+.PHONY: test replicate lab bench stubs clean distclean venv
+
+venv: $(STAMP)
+
+$(STAMP): environment.txt pyproject.toml
+	rm -rf $(VENV)
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet -r environment.txt
+	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/python -m ipykernel install --sys-prefix --name perceptlab --display-name "perceptlab (.venv)"
+	touch $@
+
+test: $(STAMP)
+	$(BIN)/ruff check src tests
+	$(BIN)/python -m pytest
+
+replicate: $(STAMP)
+	$(BIN)/python -m perceptlab.replicate --profile "$(PROFILE)" --nb "$(NB)" --data "$(DATA)"
+
+lab: $(STAMP)
+	$(BIN)/jupyter lab notebooks
+
+bench: $(STAMP)
+	$(BIN)/python -m perceptlab.bench
+
+stubs: $(STAMP)
+	$(BIN)/python -m perceptlab.stubs
+
+clean:
+	rm -rf results .pytest_cache .ruff_cache
+	find . -name __pycache__ -not -path "./$(VENV)/*" -prune -exec rm -rf {} +
+
+distclean: clean
+	rm -rf $(VENV) data
