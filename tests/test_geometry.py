@@ -89,15 +89,17 @@ def test_se3_compose_inverse_identity():
     t = rng.normal(size=(6, 3))
     T = g.se3(R, t)
     assert T.shape == (6, 4, 4)
-    np.testing.assert_allclose(g.se3_compose(T, g.se3_inverse(T)), np.tile(np.eye(4), (6, 1, 1)),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        g.se3_compose(T, g.se3_inverse(T)), np.tile(np.eye(4), (6, 1, 1)), atol=1e-12
+    )
     np.testing.assert_allclose(g.se3_inverse(T[0]), np.linalg.inv(T[0]), atol=1e-12)
     np.testing.assert_allclose(g.se3_compose(T[0], T[1]), T[0] @ T[1])
     # transforming by A then B equals transforming by B @ A
     pts = rng.normal(size=(10, 3))
     np.testing.assert_allclose(
         g.transform_points(T[1], g.transform_points(T[0], pts)),
-        g.transform_points(g.se3_compose(T[1], T[0]), pts), atol=1e-12,
+        g.transform_points(g.se3_compose(T[1], T[0]), pts),
+        atol=1e-12,
     )
     with pytest.raises(ValueError, match="batch shape"):
         g.se3(R, t[:2])
@@ -109,8 +111,9 @@ def test_pose_from_quat_t_and_rotation_angle():
     np.testing.assert_allclose(T[:3, 3], [1, 2, 3])
     assert g.rotation_angle_deg(T[:3, :3]) == pytest.approx(30.0, abs=1e-10)
     R = Rotation.random(20, random_state=5)
-    np.testing.assert_allclose(g.rotation_angle_deg(R.as_matrix()), np.degrees(R.magnitude()),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        g.rotation_angle_deg(R.as_matrix()), np.degrees(R.magnitude()), atol=1e-9
+    )
     assert g.rotation_angle_deg(np.diag([1.0, -1, -1])) == pytest.approx(180.0)
     tiny = g.rotation_angle_deg(g.so3_exp([1e-9, 0, 0]))
     assert tiny == pytest.approx(np.degrees(1e-9), rel=1e-6)
@@ -137,7 +140,7 @@ def test_look_at_opencv_axes():
     eye, target = np.array([0.0, 0.0, 1.5]), np.array([4.0, 0.0, 1.5])
     T_wc = g.look_at(eye, target)
     R = T_wc[:3, :3]
-    np.testing.assert_allclose(R[:, 2], [1, 0, 0], atol=1e-12)   # forward = +x world
+    np.testing.assert_allclose(R[:, 2], [1, 0, 0], atol=1e-12)  # forward = +x world
     np.testing.assert_allclose(R[:, 0], [0, -1, 0], atol=1e-12)  # right = -y world
     np.testing.assert_allclose(R[:, 1], [0, 0, -1], atol=1e-12)  # down = -z world
     assert np.linalg.det(R) == pytest.approx(1.0)
