@@ -210,9 +210,7 @@ def confusion_matrix(y, y_hat, n_classes: int) -> np.ndarray:
     for name, a in (("y", y), ("y_hat", y_hat)):
         if a.min() < 0 or a.max() >= n_classes:
             raise ValueError(f"{name} has labels outside [0, {n_classes}): {np.unique(a)}")
-    return np.bincount(y * n_classes + y_hat, minlength=n_classes**2).reshape(
-        n_classes, n_classes
-    )
+    return np.bincount(y * n_classes + y_hat, minlength=n_classes**2).reshape(n_classes, n_classes)
 
 
 def balanced_accuracy(y, y_hat, labels=None) -> float:
