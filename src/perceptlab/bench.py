@@ -1,0 +1,52 @@
+"""``make bench``: speed figures of every package, written to results/bench.json.
+
+Each benchmarked module exposes ``run(quick: bool = False) -> dict`` of medians or rates
+over repeats. Tests never assert on wall-clock time; this is where speed is measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import importlib
+import os
+import platform
+import time
+import traceback
+
+from .io import write_json
+from .notebook import git_commit, repo_root
+
+MODULES = ("sim", "fidelity", "camera_pose", "person", "warehouse", "pedestrians", "profiling")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
+    ap.add_argument("--only", nargs="*", default=None, help="module names to run")
+    args = ap.parse_args(argv)
+    out = {"date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+           "git_commit": git_commit(), "machine": platform.platform(),
+           "cpu_count": os.cpu_count(), "results": {}}
+    for name in args.only or MODULES:
+        try:
+            mod = importlib.import_module(f"perceptlab.{name}.bench")
+        except ModuleNotFoundError as exc:
+            if exc.name in (f"perceptlab.{name}", f"perceptlab.{name}.bench"):
+                continue
+            raise
+        t0 = time.perf_counter()
+        try:
+            res = mod.run(quick=args.quick)
+        except Exception as exc:  # report, do not hide, and go on with the others
+            res = {"failed": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+        res["bench_seconds"] = round(time.perf_counter() - t0, 2)
+        out["results"][name] = res
+        print(f"{name}: {res}")
+    path = write_json(repo_root() / "results" / "bench.json", out)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,25 @@
+"""Renderer speed: frames/s at 320x240 for the 12-plane, 10-box room, single-threaded."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .camera import PinholeCamera
+from .render import render
+from .scenes import benchmark_room
+
+
+def run(quick: bool = False) -> dict:
+    prims, T_cw = benchmark_room(0)
+    cam = PinholeCamera.from_fov(320, 240, 70)
+    render(prims, cam, T_cw)  # warm-up: builds the ray cache
+    times = []
+    for _ in range(5 if quick else 30):
+        t0 = time.perf_counter()
+        render(prims, cam, T_cw)
+        times.append(time.perf_counter() - t0)
+    med = float(np.median(times))
+    return {"render_320x240_fps": round(1.0 / med, 1), "render_320x240_median_ms": round(1e3 * med, 2),
+            "primitives": len(prims), "repeats": len(times), "threads": 1}

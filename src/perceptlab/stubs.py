@@ -1,0 +1,54 @@
+"""``make stubs``: regenerate data_stubs/ deterministically from the twins.
+
+Each paper package that has tiny fixtures exposes ``perceptlab.<package>.stubs.write_stubs(
+out_dir: Path, seed: int = 0)``, which writes its fixture in the real dataset's on-disk
+format into ``out_dir``. The fixture is built in a temporary folder and swapped in whole,
+so a failure leaves the committed stubs untouched.
+"""
+
+from __future__ import annotations
+
+import importlib
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from .notebook import repo_root
+
+PACKAGES = ("fidelity", "camera_pose", "person", "warehouse", "pedestrians")
+
+
+def regenerate(package: str, root: Path | None = None, seed: int = 0) -> Path | None:
+    """Rebuild ``data_stubs/<package>``; None when the package has no stubs module yet."""
+    try:
+        mod = importlib.import_module(f"perceptlab.{package}.stubs")
+    except ModuleNotFoundError as exc:
+        if exc.name in (f"perceptlab.{package}", f"perceptlab.{package}.stubs"):
+            return None
+        raise
+    target = (root or repo_root() / "data_stubs") / package
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{package}.", dir=target.parent))
+    try:
+        mod.write_stubs(tmp, seed=seed)
+        old = target.with_name(f".{package}.old")
+        if target.exists():
+            target.rename(old)
+        tmp.rename(target)
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return target
+
+
+def main(argv=None) -> int:
+    names = (argv if argv else sys.argv[1:]) or PACKAGES
+    for name in names:
+        out = regenerate(name)
+        print(f"{name}: {'written to ' + str(out) if out else 'no stubs module yet, skipped'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
