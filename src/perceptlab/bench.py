@@ -1,6 +1,6 @@
 """``make bench``: speed figures of every package, written to results/bench.json.
 
-Each benchmarked module exposes ``run(quick: bool = False) -> dict`` of medians or rates
+Each module in ``MODULES`` exposes ``run(quick: bool = False) -> dict`` of medians or rates
 over repeats. Tests never assert on wall-clock time; this is where speed is measured.
 """
 
@@ -17,7 +17,9 @@ import traceback
 from .io import write_json
 from .notebook import git_commit, repo_root
 
-MODULES = ("sim", "fidelity", "camera_pose", "person", "warehouse", "pedestrians", "profiling")
+# Dotted module paths under perceptlab; a module that does not exist (yet) is skipped.
+MODULES = ("sim.bench", "fidelity.bench", "fidelity.flow_bench", "camera_pose.bench", "person.bench",
+           "warehouse.bench", "pedestrians.bench", "profiling_bench")
 
 
 def main(argv=None) -> int:
@@ -30,9 +32,10 @@ def main(argv=None) -> int:
            "cpu_count": os.cpu_count(), "results": {}}
     for name in args.only or MODULES:
         try:
-            mod = importlib.import_module(f"perceptlab.{name}.bench")
+            mod = importlib.import_module(f"perceptlab.{name}")
         except ModuleNotFoundError as exc:
-            if exc.name in (f"perceptlab.{name}", f"perceptlab.{name}.bench"):
+            full = f"perceptlab.{name}"
+            if exc.name and (full == exc.name or full.startswith(exc.name + ".")):
                 continue
             raise
         t0 = time.perf_counter()
