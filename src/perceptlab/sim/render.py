@@ -70,9 +70,8 @@ def render(primitives, camera: PinholeCamera, T_cw: np.ndarray, *, near: float =
     rays = camera.rays
     zbuf = np.full((H, W), np.inf)
     owner = np.full((H, W), -1, np.int32)
-    far = np.inf if max_range is None else max_range
     for idx, prim in enumerate(primitives):
-        box = screen_bounds(prim.obb(), T_cw, camera, near, far)
+        box = screen_bounds(prim.obb(), T_cw, camera, near)
         if box is None:
             continue
         y0, y1, x0, x1 = box
