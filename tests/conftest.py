@@ -23,12 +23,21 @@ def execute_notebook(name: str, out_dir: Path, **parameters) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     params = {"profile": "tiny", "output_dir": str(out_dir), **parameters}
     try:
-        pm.execute_notebook(str(NOTEBOOKS / f"{name}.ipynb"), str(out_dir / f"{name}.ipynb"),
-                            parameters=params, kernel_name=KERNEL, cwd=str(ROOT),
-                            progress_bar=False, log_output=False)
+        pm.execute_notebook(
+            str(NOTEBOOKS / f"{name}.ipynb"),
+            str(out_dir / f"{name}.ipynb"),
+            parameters=params,
+            kernel_name=KERNEL,
+            cwd=str(ROOT),
+            progress_bar=False,
+            log_output=False,
+        )
     except pm.PapermillExecutionError as exc:
-        pytest.fail(f"notebook {name} failed in cell {exc.exec_count}:\n{exc.ename}: "
-                    f"{exc.evalue}\n{''.join(exc.traceback)}", pytrace=False)
+        pytest.fail(
+            f"notebook {name} failed in cell {exc.exec_count}:\n{exc.ename}: "
+            f"{exc.evalue}\n{''.join(exc.traceback)}",
+            pytrace=False,
+        )
     path = out_dir / "metrics.json"
     assert path.exists(), f"notebook {name} wrote no metrics.json in {out_dir}"
     return json.loads(path.read_text())

@@ -10,8 +10,18 @@ import pytest
 from conftest import NOTEBOOKS
 
 NAMES = sorted(p.stem for p in NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
-REQUIRED = {"notebook", "title", "profile", "seed", "data", "runtime_s", "metrics", "paper",
-            "table", "claims"}
+REQUIRED = {
+    "notebook",
+    "title",
+    "profile",
+    "seed",
+    "data",
+    "runtime_s",
+    "metrics",
+    "paper",
+    "table",
+    "claims",
+}
 
 
 def _numbers(obj):
@@ -37,7 +47,9 @@ def test_committed_without_outputs_and_with_parameters_cell(name):
     code = [c for c in nb["cells"] if c["cell_type"] == "code"]
     dirty = [i for i, c in enumerate(code) if c.get("outputs") or c.get("execution_count")]
     assert not dirty, f"{name}: code cells {dirty} carry outputs or execution counts"
-    tagged = [i for i, c in enumerate(code) if "parameters" in c.get("metadata", {}).get("tags", [])]
+    tagged = [
+        i for i, c in enumerate(code) if "parameters" in c.get("metadata", {}).get("tags", [])
+    ]
     assert tagged == [0], f"{name}: the first code cell must be the one tagged 'parameters'"
     src = "".join(code[0]["source"])
     for p in ("profile", "data_dir", "output_dir", "seed", "device"):

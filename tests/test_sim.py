@@ -6,10 +6,25 @@ import numpy as np
 import pytest
 
 from perceptlab.geometry import look_at, se3_inverse
-from perceptlab.sim import Box, Capsule, PinholeCamera, Rectangle, Sphere, render, screen_bounds
-from perceptlab.sim import sensors
+from perceptlab.sim import (
+    Box,
+    Capsule,
+    PinholeCamera,
+    Rectangle,
+    Sphere,
+    render,
+    screen_bounds,
+    sensors,
+)
 from perceptlab.sim import textures as tx
-from perceptlab.sim.body import COCO17, OPENPOSE18, BodyPose, BodyShape, body_joints, body_primitives
+from perceptlab.sim.body import (
+    COCO17,
+    OPENPOSE18,
+    BodyPose,
+    BodyShape,
+    body_joints,
+    body_primitives,
+)
 from perceptlab.sim.scenes import benchmark_room
 
 CAM = PinholeCamera.from_intrinsics(100.0, 100.0, 39.5, 29.5, 80, 60)
@@ -52,7 +67,7 @@ def test_box_corner_lands_where_K_R_t_puts_it():
     # the rendered depth there is the corner's camera z (up to one pixel of slope).
     assert f.instance[v, u] == 7
     assert abs(f.depth[v, u] - z[0]) < 0.03
-    shades = {tuple(c) for c in f.rgb[v - 2:v + 3, u - 2:u + 3].reshape(-1, 3)}
+    shades = {tuple(c) for c in f.rgb[v - 2 : v + 3, u - 2 : u + 3].reshape(-1, 3)}
     assert len(shades) == 3
 
 

@@ -18,8 +18,16 @@ from .io import write_json
 from .notebook import git_commit, repo_root
 
 # Dotted module paths under perceptlab; a module that does not exist (yet) is skipped.
-MODULES = ("sim.bench", "fidelity.bench", "fidelity.flow_bench", "camera_pose.bench", "person.bench",
-           "warehouse.bench", "pedestrians.bench", "profiling_bench")
+MODULES = (
+    "sim.bench",
+    "fidelity.bench",
+    "fidelity.flow_bench",
+    "camera_pose.bench",
+    "person.bench",
+    "warehouse.bench",
+    "pedestrians.bench",
+    "profiling_bench",
+)
 
 
 def main(argv=None) -> int:
@@ -27,9 +35,13 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     ap.add_argument("--only", nargs="*", default=None, help="module names to run")
     args = ap.parse_args(argv)
-    out = {"date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-           "git_commit": git_commit(), "machine": platform.platform(),
-           "cpu_count": os.cpu_count(), "results": {}}
+    out = {
+        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "git_commit": git_commit(),
+        "machine": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "results": {},
+    }
     for name in args.only or MODULES:
         try:
             mod = importlib.import_module(f"perceptlab.{name}")

@@ -42,8 +42,11 @@ def check_choice(name: str, value: Any, allowed) -> Any:
 def check_range(name: str, value: Any, lo=None, hi=None, integer: bool = False) -> Any:
     """Return ``value`` if it is a number in [lo, hi] (an int when ``integer``), else raise."""
     kind = "an integer" if integer else "a number"
-    ok_type = isinstance(value, int | np.integer) if integer else isinstance(
-        value, int | float | np.integer | np.floating)
+    ok_type = (
+        isinstance(value, int | np.integer)
+        if integer
+        else isinstance(value, int | float | np.integer | np.floating)
+    )
     if isinstance(value, bool) or not ok_type:
         raise ValueError(f"parameter {name!r} must be {kind}, got {value!r}")
     if (lo is not None and value < lo) or (hi is not None and value > hi):
@@ -64,10 +67,20 @@ def pick(name: str, value: Any, profile: str, **by_profile: Any) -> Any:
 
 def git_commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=repo_root(),
-                             capture_output=True, text=True, timeout=5)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=repo_root(), capture_output=True, text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=repo_root(),
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=repo_root(),
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
         return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "") or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -99,11 +112,20 @@ class NotebookRun:
 
     def figure(self, fig, name: str, dpi: int = 110) -> Path:
         """Save a matplotlib figure as ``output_dir/name.png``, atomically."""
-        return save_with(self.output_dir / f"{name}.png",
-                         lambda p: fig.savefig(p, dpi=dpi, bbox_inches="tight"))
+        return save_with(
+            self.output_dir / f"{name}.png", lambda p: fig.savefig(p, dpi=dpi, bbox_inches="tight")
+        )
 
-    def finish(self, *, title: str, metrics: dict, paper: dict, table: list[dict],
-               claims: list[dict] | None = None, extra: dict | None = None) -> dict:
+    def finish(
+        self,
+        *,
+        title: str,
+        metrics: dict,
+        paper: dict,
+        table: list[dict],
+        claims: list[dict] | None = None,
+        extra: dict | None = None,
+    ) -> dict:
         """Write ``output_dir/metrics.json`` and return what was written.
 
         ``table`` rows: ``{"quantity", "paper", "ours", "note"}`` (paper may be None where
@@ -115,11 +137,19 @@ class NotebookRun:
             if missing:
                 raise ValueError(f"table row {row!r} lacks {sorted(missing)}")
         record = {
-            "notebook": self.notebook, "title": title, "profile": self.profile,
-            "seed": self.seed, "data": self.data_label, "device": self.device,
+            "notebook": self.notebook,
+            "title": title,
+            "profile": self.profile,
+            "seed": self.seed,
+            "data": self.data_label,
+            "device": self.device,
             "runtime_s": round(time.perf_counter() - self.started, 3),
-            "metrics": metrics, "paper": paper, "table": table, "claims": claims or [],
-            "notes": self.notes, "git_commit": git_commit(),
+            "metrics": metrics,
+            "paper": paper,
+            "table": table,
+            "claims": claims or [],
+            "notes": self.notes,
+            "git_commit": git_commit(),
             "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
             "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
             **(extra or {}),
@@ -128,8 +158,16 @@ class NotebookRun:
         return record
 
 
-def start(notebook: str, *, package: str, profile: str, data_dir=None, output_dir=None,
-          seed: int = 0, device: str = "auto") -> NotebookRun:
+def start(
+    notebook: str,
+    *,
+    package: str,
+    profile: str,
+    data_dir=None,
+    output_dir=None,
+    seed: int = 0,
+    device: str = "auto",
+) -> NotebookRun:
     """Validate the common parameters, seed everything, resolve folders.
 
     ``data_dir`` None means ``data_stubs/<package>`` for ``tiny`` and ``data/<package>``
@@ -142,8 +180,10 @@ def start(notebook: str, *, package: str, profile: str, data_dir=None, output_di
     root = repo_root()
     if data_dir is None:
         if profile == "real":
-            raise ValueError("parameter 'data_dir' must point at the real dataset when "
-                             "profile='real' (see README: data modes)")
+            raise ValueError(
+                "parameter 'data_dir' must point at the real dataset when "
+                "profile='real' (see README: data modes)"
+            )
         data_dir = root / ("data_stubs" if profile == "tiny" else "data") / package
     data_dir = Path(data_dir).expanduser()
     if profile == "real" and not data_dir.exists():
@@ -151,8 +191,17 @@ def start(notebook: str, *, package: str, profile: str, data_dir=None, output_di
     output_dir = Path(output_dir) if output_dir is not None else root / "results" / notebook
     output_dir.mkdir(parents=True, exist_ok=True)
     rng = seed_everything(int(seed))
-    run = NotebookRun(notebook, profile, data_dir.resolve(), output_dir.resolve(), int(seed),
-                      resolve_device(device), rng)
-    print(f"{notebook}: profile={profile} data={run.data_label} ({run.data_dir}) "
-          f"device={run.device} seed={seed} -> {run.output_dir}")
+    run = NotebookRun(
+        notebook,
+        profile,
+        data_dir.resolve(),
+        output_dir.resolve(),
+        int(seed),
+        resolve_device(device),
+        rng,
+    )
+    print(
+        f"{notebook}: profile={profile} data={run.data_label} ({run.data_dir}) "
+        f"device={run.device} seed={seed} -> {run.output_dir}"
+    )
     return run

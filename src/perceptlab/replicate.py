@@ -45,14 +45,23 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         print(f"== {nb.stem} (profile={args.profile})", flush=True)
         try:
-            pm.execute_notebook(str(nb), str(out_dir / nb.name), parameters=params,
-                                kernel_name="perceptlab", cwd=str(root), progress_bar=False,
-                                log_output=True)
+            pm.execute_notebook(
+                str(nb),
+                str(out_dir / nb.name),
+                parameters=params,
+                kernel_name="perceptlab",
+                cwd=str(root),
+                progress_bar=False,
+                log_output=True,
+            )
             print(f"== {nb.stem}: done in {time.perf_counter() - t0:.0f} s", flush=True)
         except pm.PapermillExecutionError as exc:
             failed.append(nb.stem)
-            print(f"== {nb.stem}: FAILED in cell {exc.exec_count}: {exc.ename}: {exc.evalue}",
-                  file=sys.stderr, flush=True)
+            print(
+                f"== {nb.stem}: FAILED in cell {exc.exec_count}: {exc.ename}: {exc.evalue}",
+                file=sys.stderr,
+                flush=True,
+            )
     report = write_report(root / "results")
     print(f"wrote {report}")
     if failed:

@@ -12,5 +12,15 @@ from .primitives import Box, Capsule, Ellipsoid, Rectangle, Sphere
 from .render import Frame, render, screen_bounds
 from .textures import Texture
 
-__all__ = ["PinholeCamera", "Box", "Capsule", "Ellipsoid", "Rectangle", "Sphere", "Frame",
-           "render", "screen_bounds", "Texture"]
+__all__ = [
+    "PinholeCamera",
+    "Box",
+    "Capsule",
+    "Ellipsoid",
+    "Rectangle",
+    "Sphere",
+    "Frame",
+    "render",
+    "screen_bounds",
+    "Texture",
+]

@@ -21,5 +21,10 @@ def run(quick: bool = False) -> dict:
         render(prims, cam, T_cw)
         times.append(time.perf_counter() - t0)
     med = float(np.median(times))
-    return {"render_320x240_fps": round(1.0 / med, 1), "render_320x240_median_ms": round(1e3 * med, 2),
-            "primitives": len(prims), "repeats": len(times), "threads": 1}
+    return {
+        "render_320x240_fps": round(1.0 / med, 1),
+        "render_320x240_median_ms": round(1e3 * med, 2),
+        "primitives": len(prims),
+        "repeats": len(times),
+        "threads": 1,
+    }

@@ -18,18 +18,71 @@ import numpy as np
 
 from .primitives import Capsule, Sphere
 
-JOINTS = ("pelvis", "neck", "head", "nose", "left_eye", "right_eye", "left_ear", "right_ear",
-          "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist",
-          "right_wrist", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle",
-          "right_ankle", "left_toe", "right_toe")
+JOINTS = (
+    "pelvis",
+    "neck",
+    "head",
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+    "left_toe",
+    "right_toe",
+)
 
-COCO17 = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder",
-          "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip",
-          "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle")
+COCO17 = (
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+)
 
-OPENPOSE18 = ("nose", "neck", "right_shoulder", "right_elbow", "right_wrist", "left_shoulder",
-              "left_elbow", "left_wrist", "right_hip", "right_knee", "right_ankle", "left_hip",
-              "left_knee", "left_ankle", "right_eye", "left_eye", "right_ear", "left_ear")
+OPENPOSE18 = (
+    "nose",
+    "neck",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "right_eye",
+    "left_eye",
+    "right_ear",
+    "left_ear",
+)
 
 
 @dataclass(frozen=True)
@@ -40,9 +93,20 @@ class BodyShape:
     build: float = 1.0
 
     def length(self, name: str) -> float:
-        fractions = {"hip": 0.53, "thigh": 0.245, "shank": 0.246, "ankle": 0.039, "torso": 0.29,
-                     "neck": 0.05, "head_r": 0.065, "upper_arm": 0.186, "forearm": 0.146,
-                     "shoulder_w": 0.24, "hip_w": 0.17, "foot": 0.1}
+        fractions = {
+            "hip": 0.53,
+            "thigh": 0.245,
+            "shank": 0.246,
+            "ankle": 0.039,
+            "torso": 0.29,
+            "neck": 0.05,
+            "head_r": 0.065,
+            "upper_arm": 0.186,
+            "forearm": 0.146,
+            "shoulder_w": 0.24,
+            "hip_w": 0.17,
+            "foot": 0.1,
+        }
         return fractions[name] * self.height
 
 
@@ -106,7 +170,12 @@ def body_joints(shape: BodyShape, pose: BodyPose) -> dict[str, np.ndarray]:
         R_shank = R_thigh @ _ry(pose.knee_flex[i])
         ankle = knee + R_shank @ down * L("shank")
         toe = ankle + R_shank @ np.array([L("foot"), 0.0, -L("ankle")])
-        j[f"{side}_hip"], j[f"{side}_knee"], j[f"{side}_ankle"], j[f"{side}_toe"] = hip, knee, ankle, toe
+        j[f"{side}_hip"], j[f"{side}_knee"], j[f"{side}_ankle"], j[f"{side}_toe"] = (
+            hip,
+            knee,
+            ankle,
+            toe,
+        )
     R_torso = _rz(pose.torso_yaw) @ _ry(pose.torso_pitch)
     up = R_torso @ np.array([0.0, 0.0, 1.0])
     j["neck"] = up * L("torso")
@@ -129,8 +198,10 @@ def body_joints(shape: BodyShape, pose: BodyPose) -> dict[str, np.ndarray]:
     R_world = _rz(pose.yaw)
     pts = {k: R_world @ v for k, v in j.items()}
     if pose.pelvis_height is None:
-        lowest = min(min(pts["left_toe"][2], pts["right_toe"][2]),
-                     min(pts["left_ankle"][2], pts["right_ankle"][2]) - L("ankle"))
+        lowest = min(
+            min(pts["left_toe"][2], pts["right_toe"][2]),
+            min(pts["left_ankle"][2], pts["right_ankle"][2]) - L("ankle"),
+        )
         lift = pose.ground_z - lowest
     else:
         lift = pose.ground_z + pose.pelvis_height
@@ -139,21 +210,42 @@ def body_joints(shape: BodyShape, pose: BodyPose) -> dict[str, np.ndarray]:
 
 
 _BONES = (  # (joint a, joint b, radius as a fraction of height)
-    ("left_hip", "right_hip", 0.055), ("pelvis", "neck", 0.075),
-    ("left_shoulder", "right_shoulder", 0.05), ("neck", "head", 0.03),
-    ("left_shoulder", "left_elbow", 0.03), ("right_shoulder", "right_elbow", 0.03),
-    ("left_elbow", "left_wrist", 0.025), ("right_elbow", "right_wrist", 0.025),
-    ("left_hip", "left_knee", 0.045), ("right_hip", "right_knee", 0.045),
-    ("left_knee", "left_ankle", 0.035), ("right_knee", "right_ankle", 0.035),
-    ("left_ankle", "left_toe", 0.025), ("right_ankle", "right_toe", 0.025),
+    ("left_hip", "right_hip", 0.055),
+    ("pelvis", "neck", 0.075),
+    ("left_shoulder", "right_shoulder", 0.05),
+    ("neck", "head", 0.03),
+    ("left_shoulder", "left_elbow", 0.03),
+    ("right_shoulder", "right_elbow", 0.03),
+    ("left_elbow", "left_wrist", 0.025),
+    ("right_elbow", "right_wrist", 0.025),
+    ("left_hip", "left_knee", 0.045),
+    ("right_hip", "right_knee", 0.045),
+    ("left_knee", "left_ankle", 0.035),
+    ("right_knee", "right_ankle", 0.035),
+    ("left_ankle", "left_toe", 0.025),
+    ("right_ankle", "right_toe", 0.025),
 )
 
 
-def body_primitives(joints: dict[str, np.ndarray], shape: BodyShape, class_id: int,
-                    instance_id: int, color=(180, 140, 120)) -> list:
+def body_primitives(
+    joints: dict[str, np.ndarray],
+    shape: BodyShape,
+    class_id: int,
+    instance_id: int,
+    color=(180, 140, 120),
+) -> list:
     """Capsules for the torso and limbs and a sphere for the head, all with one id pair."""
-    prims = [Capsule(joints[a], joints[b], f * shape.height * (shape.build if f > 0.03 else 1.0),
-                     color, class_id, instance_id) for a, b, f in _BONES]
+    prims = [
+        Capsule(
+            joints[a],
+            joints[b],
+            f * shape.height * (shape.build if f > 0.03 else 1.0),
+            color,
+            class_id,
+            instance_id,
+        )
+        for a, b, f in _BONES
+    ]
     prims.append(Sphere(joints["head"], shape.length("head_r"), color, class_id, instance_id))
     return prims
 

@@ -96,5 +96,7 @@ class PinholeCamera:
         """Depth image (H, W) in metres -> camera-frame points (H, W, 3); zero depth -> zeros."""
         depth = np.asarray(depth, float)
         if depth.shape != (self.height, self.width):
-            raise ValueError(f"depth shape {depth.shape} != camera size {(self.height, self.width)}")
+            raise ValueError(
+                f"depth shape {depth.shape} != camera size {(self.height, self.width)}"
+            )
         return self.rays * depth[..., None]

@@ -41,7 +41,7 @@ def _box_corners(center, axes, half):
 
 @dataclass(eq=False)
 class Rectangle:
-    """A textured rectangle: centre, unit in-plane axes ``u`` and ``v``, ``size`` = (width_u, height_v) m.
+    """A textured rectangle: centre, unit in-plane axes ``u``, ``v``, ``size`` (along u, v) in m.
 
     Two-sided. Texture coordinates run from one corner in metres, so a texture's
     ``size_m`` is the physical size of one tile on the surface.
@@ -84,13 +84,15 @@ class Rectangle:
     def surface(self, T_cw, p):
         R = T_cw[:3, :3]
         q = p - _cam(T_cw, self.center)
-        colors = self.texture.sample(q @ (R @ self.u) + self.half[0], q @ (R @ self.v) + self.half[1])
+        colors = self.texture.sample(
+            q @ (R @ self.u) + self.half[0], q @ (R @ self.v) + self.half[1]
+        )
         return np.broadcast_to(R @ self.normal, p.shape), colors
 
 
 @dataclass(eq=False)
 class Box:
-    """An oriented box: centre, full ``size`` (3,) in metres, rotation ``R`` (columns = box axes)."""
+    """An oriented box: centre, full ``size`` (3,) in metres, rotation ``R`` (columns: box axes)."""
 
     center: np.ndarray
     size: np.ndarray
@@ -165,8 +167,9 @@ class Ellipsoid:
 
 def Sphere(center, radius, color=(200, 170, 140), class_id=1, instance_id=1) -> Ellipsoid:
     """A sphere is an ellipsoid with equal radii."""
-    return Ellipsoid(center, np.full(3, float(radius)), color=color, class_id=class_id,
-                     instance_id=instance_id)
+    return Ellipsoid(
+        center, np.full(3, float(radius)), color=color, class_id=class_id, instance_id=instance_id
+    )
 
 
 @dataclass(eq=False)

@@ -29,9 +29,14 @@ class Frame:
     class_id: np.ndarray
 
 
-def screen_bounds(corners_world: np.ndarray, T_cw: np.ndarray, camera: PinholeCamera,
-                  near: float, far: float = np.inf):
-    """Pixel bounds (y0, y1, x0, x1), half-open, of a convex body's bounding corners; None if unseen.
+def screen_bounds(
+    corners_world: np.ndarray,
+    T_cw: np.ndarray,
+    camera: PinholeCamera,
+    near: float,
+    far: float = np.inf,
+):
+    """Half-open pixel bounds (y0, y1, x0, x1) of a convex body's 8 corners; None if unseen.
 
     Corners behind the near plane are replaced by the points where the box edges cross
     it, so a wall that passes behind the camera still gets tight bounds.
@@ -55,9 +60,17 @@ def screen_bounds(corners_world: np.ndarray, T_cw: np.ndarray, camera: PinholeCa
     return y0, y1, x0, x1
 
 
-def render(primitives, camera: PinholeCamera, T_cw: np.ndarray, *, near: float = 0.05,
-           max_range: float | None = None, background=(0, 0, 0),
-           light_dir=(0.3, 0.2, 1.0), ambient: float = 0.45) -> Frame:
+def render(
+    primitives,
+    camera: PinholeCamera,
+    T_cw: np.ndarray,
+    *,
+    near: float = 0.05,
+    max_range: float | None = None,
+    background=(0, 0, 0),
+    light_dir=(0.3, 0.2, 1.0),
+    ambient: float = 0.45,
+) -> Frame:
     """Render ``primitives`` seen from world-to-camera pose ``T_cw`` (4, 4).
 
     ``max_range`` (m) zeroes depth beyond it (the colour image still sees far things).

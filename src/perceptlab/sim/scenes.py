@@ -13,8 +13,14 @@ from .primitives import Box, Rectangle
 WALL, FLOOR, CEILING, CLUTTER, SHEET = 1, 2, 3, 4, 5  # class ids used by room scenes
 
 
-def room(width: float, depth: float, height: float, rng: np.random.Generator,
-         wall_textures=None, first_instance: int = 1) -> list[Rectangle]:
+def room(
+    width: float,
+    depth: float,
+    height: float,
+    rng: np.random.Generator,
+    wall_textures=None,
+    first_instance: int = 1,
+) -> list[Rectangle]:
     """Floor, ceiling and four walls facing inwards, each with a feature-rich texture."""
     W, D, H = width, depth, height
     walls = [  # (centre, u, v, size): u along the wall, v up, u x v points into the room
@@ -27,16 +33,41 @@ def room(width: float, depth: float, height: float, rng: np.random.Generator,
     for i, (c, u, v, size) in enumerate(walls):
         tex = wall_textures[i] if wall_textures is not None else tx.random_texture(rng, (1.5, 1.5))
         prims.append(Rectangle(c, u, v, size, tex, WALL, first_instance + i))
-    prims.append(Rectangle((W / 2, D / 2, 0), (1, 0, 0), (0, 1, 0), (W, D),
-                           tx.value_noise(rng, size_m=(2.0, 2.0)), FLOOR, first_instance + 4))
-    prims.append(Rectangle((W / 2, D / 2, H), (1, 0, 0), (0, -1, 0), (W, D),
-                           tx.checker(6, (90, 90, 90), (200, 200, 200), size_m=(3.0, 3.0)),
-                           CEILING, first_instance + 5))
+    prims.append(
+        Rectangle(
+            (W / 2, D / 2, 0),
+            (1, 0, 0),
+            (0, 1, 0),
+            (W, D),
+            tx.value_noise(rng, size_m=(2.0, 2.0)),
+            FLOOR,
+            first_instance + 4,
+        )
+    )
+    prims.append(
+        Rectangle(
+            (W / 2, D / 2, H),
+            (1, 0, 0),
+            (0, -1, 0),
+            (W, D),
+            tx.checker(6, (90, 90, 90), (200, 200, 200), size_m=(3.0, 3.0)),
+            CEILING,
+            first_instance + 5,
+        )
+    )
     return prims
 
 
-def wall_panel(wall: Rectangle, along: float, up: float, size, texture: tx.Texture,
-               class_id: int, instance_id: int, offset: float = 0.01) -> Rectangle:
+def wall_panel(
+    wall: Rectangle,
+    along: float,
+    up: float,
+    size,
+    texture: tx.Texture,
+    class_id: int,
+    instance_id: int,
+    offset: float = 0.01,
+) -> Rectangle:
     """A flat panel (poster, white sheet) hung on ``wall``, ``offset`` m in front of it.
 
     ``along`` and ``up`` place the panel centre in metres from the wall's own centre.
@@ -46,8 +77,14 @@ def wall_panel(wall: Rectangle, along: float, up: float, size, texture: tx.Textu
     return Rectangle(c, wall.u, wall.v, size, texture, class_id, instance_id)
 
 
-def clutter_boxes(n: int, rng: np.random.Generator, bounds, first_instance: int,
-                  size_range=(0.2, 0.8), class_id: int = CLUTTER) -> list[Box]:
+def clutter_boxes(
+    n: int,
+    rng: np.random.Generator,
+    bounds,
+    first_instance: int,
+    size_range=(0.2, 0.8),
+    class_id: int = CLUTTER,
+) -> list[Box]:
     """``n`` textured boxes resting on the floor at random positions and yaw inside ``bounds``.
 
     ``bounds`` = (xmin, xmax, ymin, ymax) in metres.
@@ -59,8 +96,16 @@ def clutter_boxes(n: int, rng: np.random.Generator, bounds, first_instance: int,
         c, s = np.cos(yaw), np.sin(yaw)
         R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
         x, y = rng.uniform(bounds[0], bounds[1]), rng.uniform(bounds[2], bounds[3])
-        boxes.append(Box((x, y, size[2] / 2), size, R, tx.random_texture(rng, (0.5, 0.5)),
-                         class_id, first_instance + i))
+        boxes.append(
+            Box(
+                (x, y, size[2] / 2),
+                size,
+                R,
+                tx.random_texture(rng, (0.5, 0.5)),
+                class_id,
+                first_instance + i,
+            )
+        )
     return boxes
 
 
@@ -77,7 +122,16 @@ def benchmark_room(seed: int = 0):
     for k in range(6):
         wall = prims[k % 4]
         tex = tx.white_sheet() if k % 3 == 2 else tx.poster(rng)
-        prims.append(wall_panel(wall, rng.uniform(-1.5, 1.5), rng.uniform(-0.5, 0.5), (1.2, 1.0),
-                                tex, SHEET, 100 + k))
+        prims.append(
+            wall_panel(
+                wall,
+                rng.uniform(-1.5, 1.5),
+                rng.uniform(-0.5, 0.5),
+                (1.2, 1.0),
+                tex,
+                SHEET,
+                100 + k,
+            )
+        )
     prims += clutter_boxes(10, rng, (1.0, 5.0, 1.0, 5.0), 200)
     return prims, se3_inverse(look_at((0.6, 0.8, 1.5), (4.0, 4.5, 1.0)))

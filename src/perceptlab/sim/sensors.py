@@ -20,18 +20,27 @@ def depth_noise_sigma(z: np.ndarray, a: float = 0.0012, b: float = 0.0019, z0: f
     return a + b * (np.asarray(z) - z0) ** 2
 
 
-def add_depth_noise(depth: np.ndarray, rng: np.random.Generator, a: float = 0.0012,
-                    b: float = 0.0019) -> np.ndarray:
+def add_depth_noise(
+    depth: np.ndarray, rng: np.random.Generator, a: float = 0.0012, b: float = 0.0019
+) -> np.ndarray:
     """Gaussian axial noise with :func:`depth_noise_sigma`; pixels with no return stay 0."""
     depth = np.asarray(depth, np.float32)
     valid = depth > 0
-    noisy = depth + rng.standard_normal(depth.shape).astype(np.float32) * depth_noise_sigma(depth, a, b)
+    noisy = depth + rng.standard_normal(depth.shape).astype(np.float32) * depth_noise_sigma(
+        depth, a, b
+    )
     return np.where(valid, np.maximum(noisy, 1e-3), 0).astype(np.float32)
 
 
-def add_depth_holes(depth: np.ndarray, rng: np.random.Generator, dropout: float = 0.005,
-                    edge_threshold: float = 0.1, edge_dropout: float = 0.5,
-                    n_blobs: int = 2, blob_radius: tuple[int, int] = (2, 8)) -> np.ndarray:
+def add_depth_holes(
+    depth: np.ndarray,
+    rng: np.random.Generator,
+    dropout: float = 0.005,
+    edge_threshold: float = 0.1,
+    edge_dropout: float = 0.5,
+    n_blobs: int = 2,
+    blob_radius: tuple[int, int] = (2, 8),
+) -> np.ndarray:
     """Missing returns as real depth cameras have them, set to 0.
 
     - isolated pixel dropouts with probability ``dropout``;
@@ -91,6 +100,8 @@ def motion_blur(rgb: np.ndarray, length_px: float, angle_deg: float = 0.0) -> np
     ys = np.clip(np.round(c + t * np.sin(a)).astype(int), 0, n - 1)
     np.add.at(k, (ys, xs), 1.0)
     k /= k.sum()
-    out = np.stack([ndimage.convolve(rgb[..., ch].astype(np.float32), k, mode="nearest")
-                    for ch in range(3)], -1)
+    out = np.stack(
+        [ndimage.convolve(rgb[..., ch].astype(np.float32), k, mode="nearest") for ch in range(3)],
+        -1,
+    )
     return np.clip(np.round(out), 0, 255).astype(np.uint8)

@@ -15,7 +15,7 @@ import numpy as np
 
 @dataclass(frozen=True, eq=False)
 class Texture:
-    """An RGB image (h, w, 3) uint8 tiled over a surface, one tile per ``size_m`` = (u, v) metres."""
+    """An RGB image (h, w, 3) uint8 tiled over a surface, one tile per ``size_m`` = (u, v) m."""
 
     image: np.ndarray
     size_m: tuple[float, float] = (1.0, 1.0)
@@ -56,9 +56,14 @@ def _colorize(gray: np.ndarray, c0, c1) -> np.ndarray:
     return np.clip(c0 + gray[..., None] * (c1 - c0), 0, 255).astype(np.uint8)
 
 
-def value_noise(rng: np.random.Generator, size: int = 128, octaves: int = 4,
-                colors=((40, 40, 50), (220, 210, 190)), size_m=(1.0, 1.0)) -> Texture:
-    """Fractal value noise: a sum of bilinearly upsampled random grids, halving amplitude per octave."""
+def value_noise(
+    rng: np.random.Generator,
+    size: int = 128,
+    octaves: int = 4,
+    colors=((40, 40, 50), (220, 210, 190)),
+    size_m=(1.0, 1.0),
+) -> Texture:
+    """Fractal value noise: bilinearly upsampled random grids, amplitude halved per octave."""
     total = np.zeros((size, size))
     amp, norm = 1.0, 0.0
     for o in range(octaves):
@@ -77,23 +82,36 @@ def value_noise(rng: np.random.Generator, size: int = 128, octaves: int = 4,
     return Texture(_colorize(total, *colors), size_m)
 
 
-def checker(n: int = 8, c0=(30, 30, 30), c1=(230, 230, 230), px: int = 8, size_m=(1.0, 1.0)) -> Texture:
+def checker(
+    n: int = 8, c0=(30, 30, 30), c1=(230, 230, 230), px: int = 8, size_m=(1.0, 1.0)
+) -> Texture:
     """An ``n`` x ``n`` checkerboard per tile."""
-    idx = (np.arange(n * px) // px)
+    idx = np.arange(n * px) // px
     board = ((idx[:, None] + idx[None, :]) % 2).astype(float)
     return Texture(_colorize(board, c0, c1), size_m)
 
 
-def stripes(n: int = 6, c0=(60, 70, 140), c1=(230, 220, 200), px: int = 16, vertical=True,
-            size_m=(1.0, 1.0)) -> Texture:
+def stripes(
+    n: int = 6, c0=(60, 70, 140), c1=(230, 220, 200), px: int = 16, vertical=True, size_m=(1.0, 1.0)
+) -> Texture:
     """``n`` stripe pairs per tile; edges but few corners (a hard case for corner detectors)."""
     line = ((np.arange(2 * n * px) // px) % 2).astype(float)
-    img = np.tile(line[None, :], (2 * n * px, 1)) if vertical else np.tile(line[:, None], (1, 2 * n * px))
+    img = (
+        np.tile(line[None, :], (2 * n * px, 1))
+        if vertical
+        else np.tile(line[:, None], (1, 2 * n * px))
+    )
     return Texture(_colorize(img, c0, c1), size_m)
 
 
-def bricks(rng: np.random.Generator, rows: int = 8, cols: int = 4, px: int = 128,
-           mortar=(200, 200, 195), size_m=(1.0, 1.0)) -> Texture:
+def bricks(
+    rng: np.random.Generator,
+    rows: int = 8,
+    cols: int = 4,
+    px: int = 128,
+    mortar=(200, 200, 195),
+    size_m=(1.0, 1.0),
+) -> Texture:
     """Running-bond bricks of slightly varied red-brown with light mortar lines."""
     img = np.empty((px, px, 3), np.uint8)
     img[:] = mortar
@@ -104,11 +122,13 @@ def bricks(rng: np.random.Generator, rows: int = 8, cols: int = 4, px: int = 128
             x0, y0 = c * bw + off + 1, r * bh + 1
             color = np.array([150, 70, 50]) + rng.integers(-25, 26, 3)
             xs = np.clip([x0, x0 + bw - 2], 0, px)
-            img[y0:y0 + bh - 2, xs[0]:xs[1]] = np.clip(color, 0, 255)
+            img[y0 : y0 + bh - 2, xs[0] : xs[1]] = np.clip(color, 0, 255)
     return Texture(img, size_m)
 
 
-def poster(rng: np.random.Generator, px: int = 128, n_shapes: int = 24, size_m=(1.0, 1.0)) -> Texture:
+def poster(
+    rng: np.random.Generator, px: int = 128, n_shapes: int = 24, size_m=(1.0, 1.0)
+) -> Texture:
     """A busy poster: random filled rectangles and discs on a light ground (many corners)."""
     img = np.full((px, px, 3), rng.integers(180, 240), np.uint8)
     yy, xx = np.mgrid[:px, :px]
@@ -116,7 +136,7 @@ def poster(rng: np.random.Generator, px: int = 128, n_shapes: int = 24, size_m=(
         color = rng.integers(0, 256, 3)
         cx, cy, r = rng.integers(0, px), rng.integers(0, px), rng.integers(px // 20, px // 5)
         if rng.random() < 0.5:
-            img[max(cy - r, 0):cy + r, max(cx - r, 0):cx + r] = color
+            img[max(cy - r, 0) : cy + r, max(cx - r, 0) : cx + r] = color
         else:
             img[(yy - cy) ** 2 + (xx - cx) ** 2 < r * r] = color
     return Texture(img, size_m)
@@ -126,11 +146,18 @@ def random_texture(rng: np.random.Generator, size_m=(1.0, 1.0)) -> Texture:
     """One of the feature-rich generators above, chosen by ``rng``."""
     kind = rng.integers(4)
     if kind == 0:
-        return value_noise(rng, size_m=size_m,
-                           colors=(tuple(rng.integers(0, 90, 3)), tuple(rng.integers(160, 256, 3))))
+        return value_noise(
+            rng,
+            size_m=size_m,
+            colors=(tuple(rng.integers(0, 90, 3)), tuple(rng.integers(160, 256, 3))),
+        )
     if kind == 1:
         return bricks(rng, size_m=size_m)
     if kind == 2:
         return poster(rng, size_m=size_m)
-    return checker(int(rng.integers(4, 10)), tuple(rng.integers(0, 90, 3)),
-                   tuple(rng.integers(160, 256, 3)), size_m=size_m)
+    return checker(
+        int(rng.integers(4, 10)),
+        tuple(rng.integers(0, 90, 3)),
+        tuple(rng.integers(160, 256, 3)),
+        size_m=size_m,
+    )
