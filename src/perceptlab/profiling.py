@@ -1,0 +1,194 @@
+"""Latency, parameter and FLOP measurements (notebook 05, ``make bench``).
+
+Paper 000 reports frames per second on CPU and GPU, paper 001 Table 4 parameters (M)
+and inference time (ms), paper 002 the load of its pose network on a Jetson. Those
+numbers depend on the machine, so notebooks compare *ratios* measured here on one
+machine (multi-task vs. sum of single-task networks), never absolute milliseconds.
+
+Timing rules: warm-up calls first (allocator, lazy init, cuDNN autotune), then
+``repeats`` timed calls; we report the median and the inter-quartile range because
+a shared machine produces outliers that would drag a mean. Runs happen under
+``torch.inference_mode()`` with an explicit thread count, and CUDA work is synchronised
+before each clock read (kernel launches are asynchronous, so without it one would time
+the launch, not the work). Tests never assert on wall-clock values.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+__all__ = [
+    "count_flops",
+    "count_parameters",
+    "matmul_peak_gflops",
+    "measure_latency",
+    "profile_model",
+]
+
+
+@contextmanager
+def _num_threads(threads: int | None):
+    """Set torch's intra-op thread count for the block and put the old value back."""
+    old = torch.get_num_threads()
+    if threads is not None:
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        torch.set_num_threads(int(threads))
+    try:
+        yield torch.get_num_threads()
+    finally:
+        torch.set_num_threads(old)
+
+
+def _default_sync(device: str | torch.device) -> Callable[[], None] | None:
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        return lambda: torch.cuda.synchronize(dev)
+    return None
+
+
+def measure_latency(
+    fn: Callable[[], object],
+    *,
+    warmup: int = 3,
+    repeats: int = 20,
+    threads: int | None = None,
+    device: str | torch.device = "cpu",
+    sync: Callable[[], None] | None = None,
+) -> dict:
+    """Time ``fn()`` (no arguments) and summarise the per-call latency in milliseconds.
+
+    ``threads`` sets ``torch.set_num_threads`` for the measurement (None keeps the current
+    value) and is restored afterwards, also on error. ``sync`` is called before starting
+    and after stopping each clock; by default it is ``torch.cuda.synchronize`` when
+    ``device`` is CUDA and nothing on CPU.
+
+    Returns ``{median_ms, iqr_ms (p75 - p25), p10_ms, p90_ms, mean_ms, min_ms, repeats,
+    threads, device}``.
+    """
+    if repeats < 1 or warmup < 0:
+        raise ValueError(f"need repeats >= 1 and warmup >= 0, got {repeats=}, {warmup=}")
+    sync = sync if sync is not None else _default_sync(device)
+    times = np.empty(repeats)
+    with _num_threads(threads) as n_threads, torch.inference_mode():
+        for _ in range(warmup):
+            fn()
+        if sync is not None:
+            sync()
+        for i in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            if sync is not None:
+                sync()
+            times[i] = time.perf_counter() - t0
+    ms = times * 1e3
+    p10, p25, p50, p75, p90 = np.percentile(ms, [10, 25, 50, 75, 90])
+    return {
+        "median_ms": float(p50),
+        "iqr_ms": float(p75 - p25),
+        "p10_ms": float(p10),
+        "p90_ms": float(p90),
+        "mean_ms": float(ms.mean()),
+        "min_ms": float(ms.min()),
+        "repeats": int(repeats),
+        "threads": int(n_threads),
+        "device": str(device),
+    }
+
+
+def count_parameters(model: torch.nn.Module, trainable_only: bool = False) -> int:
+    """Number of scalar parameters (paper 001 Table 4 "params (M)" is this / 1e6).
+
+    Shared (tied) parameters count once; buffers (BatchNorm running stats) do not count.
+    """
+    return int(sum(p.numel() for p in model.parameters() if p.requires_grad or not trainable_only))
+
+
+def _as_args(inputs) -> tuple:
+    return tuple(inputs) if isinstance(inputs, tuple | list) else (inputs,)
+
+
+def count_flops(model: torch.nn.Module, inputs) -> int:
+    """Floating-point operations of one forward pass, from ``torch.utils.flop_counter``.
+
+    ``inputs`` is a tensor or a tuple of positional arguments. A multiply-add counts as 2
+    FLOPs (``nn.Linear(i, o)`` on a batch b: 2 i o b; element-wise ops and bias adds are
+    not counted). Papers that quote "FLOPs" for MobileNet-style networks usually mean
+    multiply-adds (MACs), i.e. half this number: say which one a table uses.
+    """
+    counter = FlopCounterMode(display=False)
+    with torch.no_grad(), counter:
+        model(*_as_args(inputs))
+    return int(counter.get_total_flops())
+
+
+def matmul_peak_gflops(
+    threads: int | None,
+    n: int = 1024,
+    repeats: int = 5,
+    device: str | torch.device = "cpu",
+    dtype: torch.dtype = torch.float32,
+) -> float:
+    """Measured GFLOP/s of an n x n matrix product (2 n^3 FLOPs), the machine's practical peak.
+
+    Uses the fastest of ``repeats`` timed products (a peak, not a typical value), with
+    ``threads`` intra-op threads. ``share_of_peak`` in :func:`profile_model` divides by it.
+    """
+    g = torch.Generator(device="cpu").manual_seed(0)
+    a = torch.randn(n, n, generator=g, dtype=dtype).to(device)
+    b = torch.randn(n, n, generator=g, dtype=dtype).to(device)
+    stats = measure_latency(lambda: a @ b, warmup=1, repeats=repeats, threads=threads,
+                            device=device)  # fmt: skip
+    return 2.0 * n**3 / (stats["min_ms"] * 1e-3) / 1e9
+
+
+def profile_model(
+    model: torch.nn.Module,
+    example_input,
+    *,
+    threads: int | None = None,
+    device: str | torch.device = "cpu",
+    warmup: int = 3,
+    repeats: int = 20,
+    peak_gflops: float | None = None,
+) -> dict:
+    """One results-table row for ``model`` on ``example_input`` (tensor or tuple).
+
+    The model is moved to ``device`` and put in eval mode for the measurement (its
+    training flag is restored). Returns ``{model, params, gflops (per forward pass),
+    median_ms, iqr_ms, p10_ms, p90_ms, hz (= 1000 / median_ms), achieved_gflops
+    (= gflops / median seconds), share_of_peak (achieved / peak_gflops, None without
+    a peak), threads, device}``.
+    """
+    was_training = model.training
+    model.to(device).eval()
+    args = tuple(a.to(device) if isinstance(a, torch.Tensor) else a
+                 for a in _as_args(example_input))  # fmt: skip
+    try:
+        flops = count_flops(model, args)
+        lat = measure_latency(lambda: model(*args), warmup=warmup, repeats=repeats,
+                              threads=threads, device=device)  # fmt: skip
+    finally:
+        model.train(was_training)
+    gflops = flops / 1e9
+    achieved = gflops / (lat["median_ms"] * 1e-3)
+    return {
+        "model": type(model).__name__,
+        "params": count_parameters(model),
+        "gflops": gflops,
+        "median_ms": lat["median_ms"],
+        "iqr_ms": lat["iqr_ms"],
+        "p10_ms": lat["p10_ms"],
+        "p90_ms": lat["p90_ms"],
+        "hz": 1000.0 / lat["median_ms"],
+        "achieved_gflops": achieved,
+        "share_of_peak": achieved / peak_gflops if peak_gflops else None,
+        "threads": lat["threads"],
+        "device": str(device),
+    }
