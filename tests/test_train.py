@@ -84,6 +84,12 @@ def test_select_rules():
     res_max = fit(model, train, loss_fn=xent, optimizer=opt, epochs=3, val_loader=val,
                   evaluate=evaluate, select=("val_acc", "max"), progress=False)  # fmt: skip
     assert res_max.best_epoch == int(np.argmax([e["val_acc"] for e in res_max.history]))
+    # a JSON-style list works like the tuple (papermill parameters have no tuples)
+    model, opt, _, train, val = setup()
+    res_list = fit(model, train, loss_fn=xent, optimizer=opt, epochs=3, val_loader=val,
+                   evaluate=evaluate, select=["val_acc", "max"], progress=False)  # fmt: skip
+    assert strip(res_list.history) == strip(res_max.history)
+    assert res_list.best_epoch == res_max.best_epoch
 
     with pytest.raises(ValueError, match="not in the history"):
         fit(

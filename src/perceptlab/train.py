@@ -187,7 +187,9 @@ def _select_index(select, history: list[dict[str, float]]) -> int:
 def _check_select(select) -> None:
     if select is None or callable(select):
         return
-    if not (isinstance(select, tuple) and len(select) == 2 and select[1] in ("min", "max")):
+    # a list is accepted too: papermill passes notebook parameters as JSON (no tuples)
+    ok = isinstance(select, tuple | list) and len(select) == 2 and isinstance(select[0], str)
+    if not (ok and select[1] in ("min", "max")):
         raise ValueError(
             "select must be None, a (key, 'min'|'max') tuple or a callable(history) -> int, "
             f"got {select!r}"
@@ -408,7 +410,7 @@ def fit(
         entry["lr"] = lr
         if scheduler is not None and (scheduler_interval == "epoch" or plateau):
             if plateau:
-                key = select[0] if isinstance(select, tuple) else "train_loss"
+                key = select[0] if isinstance(select, tuple | list) else "train_loss"
                 scheduler.step(entry[key])
             else:
                 scheduler.step()
