@@ -48,6 +48,20 @@ def load_results(results_dir: Path) -> list[dict]:
     return records
 
 
+def table_markdown(table: list[dict]) -> str:
+    """A results table (rows of quantity / paper / ours / note) as Markdown.
+
+    In a notebook: ``IPython.display.Markdown(table_markdown(table))``.
+    """
+    lines = ["| quantity | paper | ours | comparable? |", "|---|---|---|---|"]
+    for row in table:
+        lines.append(
+            f"| {_fmt(row.get('quantity'))} | {_fmt(row.get('paper'))} | "
+            f"{_fmt(row.get('ours'))} | {_fmt(row.get('note'))} |"
+        )
+    return "\n".join(lines)
+
+
 def render_section(rec: dict) -> str:
     lines = [f"## {rec['notebook']}: {rec.get('title', '')}", ""]
     lines.append(
@@ -56,12 +70,7 @@ def render_section(rec: dict) -> str:
         f"runtime {rec.get('runtime_s', 0):.0f} s, commit `{rec.get('git_commit', '?')}`, "
         f"{rec.get('date', '?')}."
     )
-    lines += ["", "| quantity | paper | ours | comparable? |", "|---|---|---|---|"]
-    for row in rec["table"]:
-        lines.append(
-            f"| {_fmt(row.get('quantity'))} | {_fmt(row.get('paper'))} | "
-            f"{_fmt(row.get('ours'))} | {_fmt(row.get('note'))} |"
-        )
+    lines += ["", table_markdown(rec["table"])]
     claims = rec.get("claims") or []
     if claims:
         lines += ["", "Claims of the paper, checked on this data:", ""]
