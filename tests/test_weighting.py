@@ -160,8 +160,8 @@ def test_rlw_weights_softmax_seeded():
     for m in (a, b):
         theta, _, losses = toy([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]], b=(1, 1, 1), heads=(0, 0, 0))
         ws.append(m.backward(losses, [theta]))
-        np.testing.assert_allclose(theta.grad.numpy(), [ws[-1][0] + ws[-1][2],
-                                                        ws[-1][1] + ws[-1][2]], rtol=1e-6)  # fmt: skip
+        w = ws[-1]
+        np.testing.assert_allclose(theta.grad.numpy(), [w[0] + w[2], w[1] + w[2]], rtol=1e-6)
     np.testing.assert_allclose(ws[0], ws[1])
     assert ws[0].sum() == pytest.approx(1.0) and (ws[0] > 0).all()
     theta, _, losses = toy([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]], b=(1, 1, 1), heads=(0, 0, 0))

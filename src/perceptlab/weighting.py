@@ -229,7 +229,8 @@ class LossWeighting(nn.Module):
         if name == "gradvac":
             self.register_buffer("targets", torch.zeros(n, n, dtype=torch.float64))
         if name == "dwa":
-            self.register_buffer("epoch_means", torch.full((2, n), float("nan"), dtype=torch.float64))
+            nan = torch.full((2, n), float("nan"), dtype=torch.float64)
+            self.register_buffer("epoch_means", nan)  # mean losses of epochs t-1, t-2
             self.register_buffer("running", torch.zeros(n + 1, dtype=torch.float64))
             self.register_buffer("current_epoch", torch.tensor(-1))
         self.register_buffer("steps", torch.tensor(0))
