@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .camera import PinholeCamera
 from .render import render
@@ -16,10 +17,11 @@ def run(quick: bool = False) -> dict:
     cam = PinholeCamera.from_fov(320, 240, 70)
     render(prims, cam, T_cw)  # warm-up: builds the ray cache
     times = []
-    for _ in range(5 if quick else 30):
-        t0 = time.perf_counter()
-        render(prims, cam, T_cw)
-        times.append(time.perf_counter() - t0)
+    with threadpool_limits(1):  # the issue asks for single-threaded frames/s
+        for _ in range(5 if quick else 30):
+            t0 = time.perf_counter()
+            render(prims, cam, T_cw)
+            times.append(time.perf_counter() - t0)
     med = float(np.median(times))
     return {
         "render_320x240_fps": round(1.0 / med, 1),
