@@ -91,30 +91,27 @@ def render(
         t = prim.intersect(T_cw, rays[y0:y1, x0:x1].reshape(-1, 3), near).reshape(y1 - y0, x1 - x0)
         zview, oview = zbuf[y0:y1, x0:x1], owner[y0:y1, x0:x1]
         win = t < zview
-        zview[win] = t[win]
-        oview[win] = idx
+        np.copyto(zview, t, where=win)  # copyto-where beats boolean indexing here
+        np.copyto(oview, idx, where=win)
 
-    rgb = np.empty((H, W, 3), np.uint8)
+    rgb = np.empty((H * W, 3), np.uint8)
     rgb[:] = background
-    instance = np.zeros((H, W), np.int32)
-    class_id = np.zeros((H, W), np.int32)
+    instance = np.zeros(H * W, np.int32)
+    class_id = np.zeros(H * W, np.int32)
     light = T_cw[:3, :3] @ (np.asarray(light_dir, float) / np.linalg.norm(light_dir))
-    hit = owner >= 0
-    if hit.any():
-        ys, xs = np.nonzero(hit)
-        own = owner[ys, xs]
-        order = np.argsort(own, kind="stable")
-        ys, xs, own = ys[order], xs[order], own[order]
-        starts = np.flatnonzero(np.r_[True, own[1:] != own[:-1]])
-        for s, e in zip(starts, np.r_[starts[1:], len(own)]):
-            prim = primitives[own[s]]
-            py, px = ys[s:e], xs[s:e]
-            p = rays[py, px] * zbuf[py, px, None]
-            normals, colors = prim.surface(T_cw, p)
-            shade = ambient + (1 - ambient) * np.abs(normals @ light)
-            rgb[py, px] = np.clip(colors * shade[:, None], 0, 255).astype(np.uint8)
-            instance[py, px] = prim.instance_id
-            class_id[py, px] = prim.class_id
+    flat_owner, flat_z, flat_rays = owner.reshape(-1), zbuf.reshape(-1), rays.reshape(-1, 3)
+    hit = flat_owner >= 0
+    for idx in np.unique(flat_owner[hit]):
+        prim = primitives[idx]
+        pix = np.flatnonzero(flat_owner == idx)
+        p = flat_rays[pix] * flat_z[pix, None]
+        normals, colors = prim.surface(T_cw, p)
+        shade = ambient + (1 - ambient) * np.abs(normals @ light)
+        rgb[pix] = np.clip(colors * shade[:, None], 0, 255).astype(np.uint8)
+        instance[pix] = prim.instance_id
+        class_id[pix] = prim.class_id
+    rgb, instance, class_id = rgb.reshape(H, W, 3), instance.reshape(H, W), class_id.reshape(H, W)
+    hit = hit.reshape(H, W)
     depth = np.where(hit, zbuf, 0.0).astype(np.float32)
     if max_range is not None:
         depth[depth > max_range] = 0.0
