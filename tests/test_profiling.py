@@ -86,3 +86,27 @@ def test_matmul_peak_and_profile_model_row():
     assert row["share_of_peak"] == pytest.approx(row["achieved_gflops"] / peak)
     assert row["threads"] == 1
     assert pf.profile_model(model, torch.randn(2, 64), repeats=2)["share_of_peak"] is None
+
+
+def test_profile_model_name_and_batch():
+    row = pf.profile_model(nn.Linear(6, 2), torch.randn(5, 6), warmup=0, repeats=2, name="lin")
+    assert row["model"] == "lin" and row["batch"] == 5
+    assert pf.profile_model(nn.Linear(6, 2), torch.randn(3, 6), repeats=1)["model"] == "Linear"
+
+
+def test_thread_counts_and_cuda_status():
+    counts = pf.thread_counts()
+    assert counts[0] == 1 and list(counts) == sorted(set(counts))
+    ok, why = pf.cuda_status()
+    assert isinstance(ok, bool) and isinstance(why, str) and why
+    assert ok == torch.cuda.is_available()
+
+
+def test_peak_gflops_table_keys_follow_threads():
+    table = pf.peak_gflops_table((1,), n=96, repeats=2, cuda=False)
+    assert set(table) == {"1"}
+    assert math.isfinite(table["1"]) and table["1"] > 0
+    # the thread count is restored after measuring
+    before = torch.get_num_threads()
+    pf.peak_gflops_table((1, 2), n=64, repeats=1, cuda=False)
+    assert torch.get_num_threads() == before

@@ -15,8 +15,9 @@ the launch, not the work). Tests never assert on wall-clock values.
 
 from __future__ import annotations
 
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from contextlib import contextmanager
 
 import numpy as np
@@ -26,9 +27,12 @@ from torch.utils.flop_counter import FlopCounterMode
 __all__ = [
     "count_flops",
     "count_parameters",
+    "cuda_status",
     "matmul_peak_gflops",
     "measure_latency",
+    "peak_gflops_table",
     "profile_model",
+    "thread_counts",
 ]
 
 
@@ -157,11 +161,14 @@ def profile_model(
     warmup: int = 3,
     repeats: int = 20,
     peak_gflops: float | None = None,
+    name: str | None = None,
 ) -> dict:
     """One results-table row for ``model`` on ``example_input`` (tensor or tuple).
 
     The model is moved to ``device`` and put in eval mode for the measurement (its
-    training flag is restored). Returns ``{model, params, gflops (per forward pass),
+    training flag is restored). ``name`` labels the row (default: the class name);
+    ``batch`` is the first dimension of the first tensor argument (None without one).
+    Returns ``{model, batch, params, gflops (per forward pass),
     median_ms, iqr_ms, p10_ms, p90_ms, hz (= 1000 / median_ms), achieved_gflops
     (= gflops / median seconds), share_of_peak (achieved / peak_gflops, None without
     a peak), threads, device}``.
@@ -178,8 +185,10 @@ def profile_model(
         model.train(was_training)
     gflops = flops / 1e9
     achieved = gflops / (lat["median_ms"] * 1e-3)
+    batch = next((a.shape[0] for a in args if isinstance(a, torch.Tensor) and a.dim()), None)
     return {
-        "model": type(model).__name__,
+        "model": name or type(model).__name__,
+        "batch": None if batch is None else int(batch),
         "params": count_parameters(model),
         "gflops": gflops,
         "median_ms": lat["median_ms"],
@@ -192,3 +201,46 @@ def profile_model(
         "threads": lat["threads"],
         "device": str(device),
     }
+
+
+def thread_counts() -> tuple[int, ...]:
+    """The CPU thread counts a table reports: one thread and all the cores this process may use.
+
+    "All" is the CPU affinity of the process (what a container or ``taskset`` grants),
+    not the machine's core count; on a one-core machine the tuple is just ``(1,)``.
+    """
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    return (1,) if n <= 1 else (1, n)
+
+
+def cuda_status() -> tuple[bool, str]:
+    """``(available, reason)``: whether CUDA timings can be taken here, and why not."""
+    if not torch.backends.cuda.is_built():
+        return False, "this torch build has no CUDA support"
+    if not torch.cuda.is_available():
+        return False, "torch sees no CUDA device on this machine"
+    return True, torch.cuda.get_device_name(0)
+
+
+def peak_gflops_table(
+    threads: Iterable[int] | None = None,
+    *,
+    n: int = 1024,
+    repeats: int = 5,
+    cuda: bool | None = None,
+) -> dict[str, float]:
+    """The machine's fp32 matmul ceiling (GFLOP/s) per CPU thread count, and on CUDA.
+
+    Keys are the thread counts as strings (JSON object keys) and ``"cuda"`` when a
+    CUDA device is present (``cuda=None`` means: when :func:`cuda_status` says so).
+    Measure it in the same run as the networks it is compared with, because a shared
+    machine's ceiling moves with its load.
+    """
+    threads = tuple(threads) if threads is not None else thread_counts()
+    out = {str(t): matmul_peak_gflops(t, n=n, repeats=repeats) for t in threads}
+    if cuda_status()[0] if cuda is None else cuda:
+        out["cuda"] = matmul_peak_gflops(None, n=max(n, 4096), repeats=repeats, device="cuda")
+    return out

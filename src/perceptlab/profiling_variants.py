@@ -1,0 +1,214 @@
+"""Making a network faster, measured: inference variants against eager fp32 (notebook 05).
+
+Paper 002 (section 5.1.1) gains 73 % FPS from half precision and fewer refinement stages;
+paper 001 (section 6) names quantisation as future work. Each variant here turns a model
+into a ``runner(x) -> outputs`` callable; :func:`compare_variants` times every runner with
+the same harness, reports the speed-up over eager fp32, how far the outputs moved, and,
+given an ``evaluate`` callback, the change in the task metrics. A variant that cannot run
+on this machine is reported with its reason (``{"failed": ...}``), never dropped.
+
+Variants (names are the keys of ``VARIANTS``):
+
+- ``eager_fp32``: the reference, the model as it is, in eval mode.
+- ``channels_last``: NHWC memory layout for weights and 4-D inputs (oneDNN prefers it).
+- ``torch_compile``: ``torch.compile`` (inductor); compiling needs a C++ compiler and
+  takes tens of seconds, reported as ``compile_s``.
+- ``bf16_autocast``: ``torch.autocast("cpu", torch.bfloat16)``; fast only on CPUs with
+  bf16 instructions (AVX512-BF16 / AMX), otherwise often slower.
+- ``int8_dynamic_linear``: dynamic int8 quantisation of the ``nn.Linear`` layers only
+  (weights int8, activations quantised on the fly); convolutions stay fp32.
+- ``fp16_cuda``: the whole model in float16 on the GPU (what TensorRT fp16 does on the
+  Jetson of paper 000 Fig. 5); needs CUDA.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+import warnings
+from collections.abc import Callable, Mapping
+
+import torch
+from torch import nn
+
+from .profiling import cuda_status, measure_latency
+
+__all__ = ["VARIANTS", "VariantUnavailable", "compare_variants", "flatten_outputs", "make_variant"]
+
+
+class VariantUnavailable(RuntimeError):
+    """The variant cannot run here (no GPU, no compiler, ...); the message says why."""
+
+
+def flatten_outputs(out) -> list[torch.Tensor]:
+    """Tensors of a model output (tensor, dict by sorted key, or tuple/list), as float32 CPU."""
+    if isinstance(out, torch.Tensor):
+        return [out.detach().float().cpu()]
+    if isinstance(out, Mapping):
+        return [t for k in sorted(out) for t in flatten_outputs(out[k])]
+    if isinstance(out, tuple | list):
+        return [t for o in out for t in flatten_outputs(o)]
+    raise TypeError(f"cannot compare a model output of type {type(out).__name__}")
+
+
+def _to(x, **kw):
+    if isinstance(x, torch.Tensor):
+        return x.to(**kw)
+    if isinstance(x, tuple | list):
+        return type(x)(_to(v, **kw) for v in x)
+    return x
+
+
+def _channels_last(x):
+    if isinstance(x, torch.Tensor) and x.dim() == 4:
+        return x.contiguous(memory_format=torch.channels_last)
+    if isinstance(x, tuple | list):
+        return type(x)(_channels_last(v) for v in x)
+    return x
+
+
+def _call(model, x):
+    return model(*x) if isinstance(x, tuple) else model(x)
+
+
+def _runner(m: nn.Module, prepare: Callable) -> Callable:
+    """``runner(x) = m(prepare(x))``, with the prepared module kept as ``runner.model``."""
+
+    def run(x):
+        return _call(m, prepare(x))
+
+    run.model = m
+    return run
+
+
+def _eager(model, device):
+    m = copy.deepcopy(model).to(device).eval()
+    return _runner(m, lambda x: _to(x, device=device))
+
+
+def _variant_channels_last(model, device):
+    m = copy.deepcopy(model).to(device).eval().to(memory_format=torch.channels_last)
+    return _runner(m, lambda x: _channels_last(_to(x, device=device)))
+
+
+def _variant_compile(model, device):
+    m = torch.compile(copy.deepcopy(model).to(device).eval(), dynamic=False)
+    return _runner(m, lambda x: _to(x, device=device))
+
+
+def _variant_bf16(model, device):
+    m = copy.deepcopy(model).to(device).eval()
+    dev_type = torch.device(device).type
+
+    def run(x):
+        with torch.autocast(dev_type, dtype=torch.bfloat16):
+            return _call(m, _to(x, device=device))
+
+    run.model = m
+    return run
+
+
+def _variant_int8(model, device):
+    if torch.device(device).type != "cpu":
+        raise VariantUnavailable("dynamic int8 quantisation runs on the CPU only")
+    if not any(isinstance(mod, nn.Linear) for mod in model.modules()):
+        raise VariantUnavailable("the model has no nn.Linear layer to quantise")
+    from torch.ao.quantization import quantize_dynamic
+
+    with warnings.catch_warnings():  # torch.ao.quantization is deprecated in favour of torchao
+        warnings.simplefilter("ignore")
+        m = quantize_dynamic(copy.deepcopy(model).cpu().eval(), {nn.Linear}, dtype=torch.qint8)
+    return _runner(m, lambda x: _to(x, device="cpu"))
+
+
+def _variant_fp16_cuda(model, device):
+    ok, why = cuda_status()
+    if not ok:
+        raise VariantUnavailable(f"fp16 needs CUDA: {why}")
+    m = copy.deepcopy(model).cuda().half().eval()
+    return _runner(m, lambda x: _to(x, device="cuda", dtype=torch.float16))
+
+
+VARIANTS: dict[str, Callable] = {
+    "eager_fp32": _eager,
+    "channels_last": _variant_channels_last,
+    "torch_compile": _variant_compile,
+    "bf16_autocast": _variant_bf16,
+    "int8_dynamic_linear": _variant_int8,
+    "fp16_cuda": _variant_fp16_cuda,
+}
+
+
+def make_variant(name: str, model: nn.Module, device: str = "cpu") -> Callable:
+    """``runner(x) -> outputs`` for variant ``name`` of ``model`` (a copy; ``model`` is kept).
+
+    ``x`` is a tensor or a tuple of positional arguments on any device; the runner moves
+    it; ``runner.model`` is the prepared module. Raises :class:`VariantUnavailable` where
+    the variant cannot exist here.
+    """
+    if name not in VARIANTS:
+        raise ValueError(f"unknown variant {name!r}; choose from {list(VARIANTS)}")
+    return VARIANTS[name](model, device)
+
+
+def _reason(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:300]}"
+
+
+def compare_variants(
+    model: nn.Module,
+    example,
+    variants=tuple(VARIANTS),
+    *,
+    threads: int | None = None,
+    warmup: int = 2,
+    repeats: int = 10,
+    device: str = "cpu",
+    evaluate: Callable[[Callable], Mapping[str, float]] | None = None,
+    skip: Mapping[str, str] | None = None,
+) -> dict[str, dict]:
+    """Time each variant of ``model`` on ``example`` and compare it with eager fp32.
+
+    ``evaluate(runner) -> {metric: value}`` scores a runner on the task's test split (the
+    notebook supplies it); the change is ``variant - eager``. ``skip`` maps a variant to
+    the reason it is not run (e.g. compile time on profile tiny); it is reported as such.
+
+    Returns ``{variant: {median_ms, iqr_ms, speedup (eager ms / variant ms), max_abs_diff
+    (largest output deviation from eager on ``example``), prepare_s, metrics,
+    metric_change}}``, or ``{variant: {"failed": reason}}`` / ``{"skipped": reason}``.
+    """
+    skip = dict(skip or {})
+    names = ["eager_fp32"] + [v for v in variants if v != "eager_fp32"]
+    results: dict[str, dict] = {}
+    ref_out = ref_ms = ref_metrics = None
+    for name in names:
+        if name in skip:
+            results[name] = {"skipped": skip[name]}
+            continue
+        try:
+            t0 = time.perf_counter()
+            runner = make_variant(name, model, device)
+            with torch.inference_mode():
+                out = flatten_outputs(runner(example))  # first call: compiles, if it does
+            prepare_s = time.perf_counter() - t0
+            timed_on = "cuda" if name.endswith("cuda") else device
+            lat = measure_latency(lambda r=runner: r(example), warmup=warmup, repeats=repeats,
+                                  threads=threads, device=timed_on)
+            metrics = dict(evaluate(runner)) if evaluate is not None else {}
+        except Exception as exc:  # reported, not hidden: this is what the notebook shows
+            results[name] = {"failed": _reason(exc)}
+            if name == "eager_fp32":
+                raise
+            continue
+        row = {"median_ms": lat["median_ms"], "iqr_ms": lat["iqr_ms"], "prepare_s": prepare_s,
+               "threads": lat["threads"], "metrics": metrics}
+        if name == "eager_fp32":
+            ref_out, ref_ms, ref_metrics = out, lat["median_ms"], metrics
+        row["speedup"] = ref_ms / lat["median_ms"]
+        row["max_abs_diff"] = max(float((a - b).abs().max()) if a.numel() else 0.0
+                                  for a, b in zip(out, ref_out, strict=True))
+        row["metric_change"] = {k: float(v) - float(ref_metrics[k])
+                                for k, v in metrics.items() if k in ref_metrics}
+        results[name] = row
+    return results

@@ -1,0 +1,98 @@
+import math
+
+import pytest
+import torch
+from torch import nn
+
+from perceptlab import profiling_variants as pv
+
+
+class TwoHead(nn.Module):
+    """A small conv net with dict outputs, like the person nets (conv body + linear heads)."""
+
+    def __init__(self):
+        super().__init__()
+        self.body = nn.Sequential(nn.Conv2d(1, 8, 3, padding=1), nn.ReLU(),
+                                  nn.AdaptiveAvgPool2d(1), nn.Flatten())
+        self.a = nn.Linear(8, 3)
+        self.b = nn.Linear(8, 2)
+
+    def forward(self, x):
+        f = self.body(x)
+        return {"a": self.a(f), "b": self.b(f)}
+
+
+def test_flatten_outputs_orders_dict_keys_and_casts():
+    out = pv.flatten_outputs({"z": torch.ones(2, dtype=torch.bfloat16), "a": (torch.zeros(1),)})
+    assert [t.dtype for t in out] == [torch.float32, torch.float32]
+    assert [t.numel() for t in out] == [1, 2]  # "a" first
+    with pytest.raises(TypeError, match="str"):
+        pv.flatten_outputs("nope")
+
+
+def test_variants_copy_the_model_and_agree_with_eager():
+    torch.manual_seed(0)
+    model = TwoHead().train()
+    x = torch.randn(4, 1, 12, 12)
+    with torch.no_grad():
+        ref = pv.flatten_outputs(model.eval()(x))
+    model.train()
+    for name, tol in (("eager_fp32", 1e-6), ("channels_last", 1e-5),
+                      ("int8_dynamic_linear", 0.05), ("bf16_autocast", 0.05)):
+        runner = pv.make_variant(name, model)
+        with torch.no_grad():
+            got = pv.flatten_outputs(runner(x))
+        assert all(torch.allclose(g, r, atol=tol) for g, r in zip(got, ref)), name
+    assert model.training  # the caller's model was not touched
+    assert next(model.parameters()).is_contiguous()
+    with pytest.raises(ValueError, match="unknown variant"):
+        pv.make_variant("fp8", model)
+
+
+def test_int8_variant_replaces_only_linear_layers():
+    runner = pv.make_variant("int8_dynamic_linear", TwoHead())
+    mods = list(runner.model.modules())
+    assert any(type(m) is nn.Conv2d for m in mods)
+    assert not any(type(m) is nn.Linear for m in mods)
+    assert sum("quantized" in type(m).__module__ and type(m).__name__ == "Linear"
+               for m in mods) == 2
+    with pytest.raises(pv.VariantUnavailable, match="no nn.Linear"):
+        pv.make_variant("int8_dynamic_linear", nn.Conv2d(1, 1, 1))
+
+
+def test_compare_variants_reports_failures_skips_and_metric_change():
+    torch.manual_seed(0)
+    model = TwoHead()
+    x = torch.randn(3, 1, 10, 10)
+    calls = []
+
+    def evaluate(runner):
+        calls.append(runner)
+        out = pv.flatten_outputs(runner(x))
+        return {"mean_a": float(out[0].mean())}
+
+    res = pv.compare_variants(model, x, ("channels_last", "fp16_cuda", "torch_compile"),
+                              warmup=0, repeats=2, evaluate=evaluate,
+                              skip={"torch_compile": "too slow for a unit test"})
+    assert list(res) == ["eager_fp32", "channels_last", "fp16_cuda", "torch_compile"]
+    assert res["torch_compile"] == {"skipped": "too slow for a unit test"}
+    if not torch.cuda.is_available():
+        assert "CUDA" in res["fp16_cuda"]["failed"]
+    eager, cl = res["eager_fp32"], res["channels_last"]
+    assert eager["speedup"] == pytest.approx(1.0) and eager["max_abs_diff"] == 0.0
+    assert eager["metric_change"] == {"mean_a": 0.0}
+    assert math.isfinite(cl["speedup"]) and cl["speedup"] > 0
+    assert cl["max_abs_diff"] < 1e-4 and abs(cl["metric_change"]["mean_a"]) < 1e-4
+    assert len(calls) == 2  # evaluated once per variant that ran
+
+
+def test_compare_variants_failure_inside_a_variant_is_reported():
+    class NoBF16(TwoHead):
+        def forward(self, x):
+            if torch.is_autocast_enabled("cpu"):
+                raise RuntimeError("bf16 kernel missing")
+            return super().forward(x)
+
+    res = pv.compare_variants(NoBF16(), torch.randn(2, 1, 8, 8), ("bf16_autocast",),
+                              warmup=0, repeats=1)
+    assert res["bf16_autocast"] == {"failed": "RuntimeError: bf16 kernel missing"}
