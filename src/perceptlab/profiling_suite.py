@@ -1,0 +1,141 @@
+"""The experiments of notebook 05 as small functions over models the caller builds.
+
+The caller (the notebook) imports the paper packages and passes models, inputs and
+per-frame callables in; this module only times and summarises, so it depends on no
+paper package.
+
+- :func:`time_models`: one :func:`perceptlab.profiling.profile_model` row per model and
+  thread count (and CUDA), each beside the ceiling measured for that setting.
+- :func:`backbone_summary`: rows -> the ``person_nets`` entry of metrics.json (paper 000
+  Fig. 5: batch of 20 on one thread and on all threads).
+- :func:`multi_vs_single`: one multi-task network against the task networks it replaces
+  (paper 000 section V, paper 001 Table 4): parameter and latency ratios.
+- :func:`fps_sweep`: frames per second of a per-frame callable for 1, 5 and 9 people
+  (paper 002 Figs. 5.2 and 5.8).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+
+from torch import nn
+
+from .profiling import count_parameters, measure_latency, profile_model
+
+__all__ = ["backbone_summary", "fps_sweep", "multi_vs_single", "time_models"]
+
+
+def _settings(threads: Iterable[int], cuda: bool) -> list[tuple[str, int | None]]:
+    out = [("cpu", int(t)) for t in threads]
+    return out + ([("cuda", None)] if cuda else [])
+
+
+def time_models(
+    models: Mapping[str, Callable[[], nn.Module]],
+    inputs: Mapping[str, object],
+    *,
+    threads: Iterable[int],
+    peak: Mapping[str, float],
+    cuda: bool = False,
+    warmup: int = 2,
+    repeats: int = 10,
+    progress: Callable | None = None,
+) -> list[dict]:
+    """Rows for every model (built by its factory, so only one lives at a time) and setting.
+
+    ``inputs[name]`` is the example input (tensor or tuple) for model ``name``; ``peak``
+    maps ``"1"``, ``"2"``, ... and ``"cuda"`` to the measured ceiling (GFLOP/s) that the
+    row's ``share_of_peak`` divides by. ``progress`` wraps the iterable (e.g. tqdm).
+    """
+    settings = _settings(threads, cuda)
+    jobs = [(n, s) for n in models for s in settings]
+    rows, built = [], {}
+    for name, (device, t) in progress(jobs) if progress else jobs:
+        if name not in built:
+            built.clear()  # free the previous network before building the next
+            built[name] = models[name]()
+        key = "cuda" if device == "cuda" else str(t)
+        rows.append(profile_model(built[name], inputs[name], threads=t, device=device,
+                                  warmup=warmup, repeats=repeats, peak_gflops=peak.get(key),
+                                  name=name))
+    return rows
+
+
+def backbone_summary(rows: list[dict]) -> dict[str, dict]:
+    """``{model: {batch, batch20_ms_1thread, batch20_ms_all_threads, hz, hz_1thread, params,
+    gflops, share_of_peak, share_of_peak_1thread, (cuda_ms)}}`` from :func:`time_models` rows.
+
+    "All threads" is the largest CPU thread count measured; ``hz`` = frames per second when
+    one frame is one batch, on all threads (paper 000 counts a frame as its ~20 candidates).
+    The ``batch20_`` names follow the issue; ``batch`` says what batch was really timed.
+    """
+    out: dict[str, dict] = {}
+    for name in dict.fromkeys(r["model"] for r in rows):
+        cpu = sorted((r for r in rows if r["model"] == name and r["device"] == "cpu"),
+                     key=lambda r: r["threads"])
+        one, allt = cpu[0], cpu[-1]
+        entry = {
+            "batch": one["batch"], "batch20_ms_1thread": one["median_ms"],
+            "batch20_ms_all_threads": allt["median_ms"], "all_threads": allt["threads"],
+            "hz": allt["hz"], "hz_1thread": one["hz"], "params": one["params"],
+            "gflops": one["gflops"], "share_of_peak": allt["share_of_peak"],
+            "share_of_peak_1thread": one["share_of_peak"],
+        }
+        gpu = [r for r in rows if r["model"] == name and r["device"] == "cuda"]
+        if gpu:
+            entry["cuda_ms"] = gpu[0]["median_ms"]
+        out[name] = entry
+    return out
+
+
+def multi_vs_single(
+    multi: tuple[nn.Module, object],
+    singles: Mapping[str, tuple[nn.Module, object]],
+    *,
+    threads: int | None = None,
+    warmup: int = 2,
+    repeats: int = 10,
+) -> dict:
+    """One multi-task network ``(model, input)`` against the single-task ones it replaces.
+
+    Latency of the singles is the sum of their medians (run one after the other, as a
+    robot without the multi-task net would). Ratios are multi / sum of singles; the
+    reductions are ``100 (1 - ratio)``, as paper 001 Table 4 states them (39 %, 35 %).
+    """
+    def ms(model, x):
+        model.eval()
+        return measure_latency(lambda: model(*x) if isinstance(x, tuple) else model(x),
+                               warmup=warmup, repeats=repeats, threads=threads)["median_ms"]
+
+    multi_ms, multi_params = ms(*multi), count_parameters(multi[0])
+    single = {k: {"params": count_parameters(m), "median_ms": ms(m, x)}
+              for k, (m, x) in singles.items()}
+    p_sum = sum(s["params"] for s in single.values())
+    t_sum = sum(s["median_ms"] for s in single.values())
+    return {
+        "multi_params": multi_params, "multi_ms": multi_ms, "singles": single,
+        "singles_params": p_sum, "singles_ms": t_sum,
+        "params_ratio": multi_params / p_sum, "latency_ratio": multi_ms / t_sum,
+        "params_reduction_pct": 100 * (1 - multi_params / p_sum),
+        "latency_reduction_pct": 100 * (1 - multi_ms / t_sum),
+        "multi_vs_one_single": multi_ms / (t_sum / len(single)),
+        "threads": threads,
+    }
+
+
+def fps_sweep(
+    make_frame: Callable[[int], Callable[[], object]],
+    counts=(1, 5, 9),
+    *,
+    threads: int | None = None,
+    warmup: int = 2,
+    repeats: int = 10,
+) -> dict[str, dict]:
+    """``{str(n): {fps, median_ms, iqr_ms}}``: ``make_frame(n)`` returns a callable that
+    processes one frame with ``n`` people; FPS = 1000 / its median latency."""
+    out = {}
+    for n in counts:
+        lat = measure_latency(make_frame(int(n)), warmup=warmup, repeats=repeats, threads=threads)
+        out[str(n)] = {"fps": 1000.0 / lat["median_ms"], "median_ms": lat["median_ms"],
+                       "iqr_ms": lat["iqr_ms"]}
+    return out

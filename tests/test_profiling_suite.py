@@ -1,0 +1,80 @@
+import math
+
+import pytest
+import torch
+from torch import nn
+
+from perceptlab import profiling_suite as su
+
+
+def _row(model, threads, ms, device="cpu", share=0.1):
+    return {"model": model, "batch": 20, "threads": threads, "device": device,
+            "median_ms": ms, "hz": 1000 / ms, "params": 7, "gflops": 0.5, "share_of_peak": share}
+
+
+def test_backbone_summary_picks_one_and_all_threads():
+    rows = [_row("a", 2, 50.0, share=0.3), _row("a", 1, 80.0, share=0.2),
+            _row("a", None, 5.0, device="cuda"), _row("b", 1, 10.0)]
+    out = su.backbone_summary(rows)
+    a = out["a"]
+    assert a["batch20_ms_1thread"] == 80.0 and a["batch20_ms_all_threads"] == 50.0
+    assert a["hz"] == pytest.approx(20.0) and a["hz_1thread"] == pytest.approx(12.5)
+    assert a["share_of_peak"] == 0.3 and a["share_of_peak_1thread"] == 0.2
+    assert a["cuda_ms"] == 5.0 and a["all_threads"] == 2
+    assert out["b"]["batch20_ms_all_threads"] == 10.0 and "cuda_ms" not in out["b"]
+
+
+def test_time_models_rows_share_and_one_model_at_a_time():
+    built = []
+
+    def factory(width):
+        def make():
+            built.append(width)
+            return nn.Linear(8, width)
+        return make
+
+    x = torch.randn(4, 8)
+    rows = su.time_models({"w2": factory(2), "w6": factory(6)}, {"w2": x, "w6": x},
+                          threads=(1,), peak={"1": 5.0}, warmup=0, repeats=2)
+    assert built == [2, 6]
+    assert [r["model"] for r in rows] == ["w2", "w6"]
+    r = rows[1]
+    assert r["params"] == 8 * 6 + 6 and r["batch"] == 4 and r["threads"] == 1
+    assert r["share_of_peak"] == pytest.approx(r["achieved_gflops"] / 5.0)
+
+
+class Shared(nn.Module):
+    def __init__(self, heads):
+        super().__init__()
+        self.trunk = nn.Linear(16, 16)
+        self.heads = nn.ModuleList(nn.Linear(16, 2) for _ in range(heads))
+
+    def forward(self, x):
+        f = self.trunk(x)
+        return [h(f) for h in self.heads]
+
+
+def test_multi_vs_single_ratios_from_parameter_counts():
+    x = torch.randn(3, 16)
+    res = su.multi_vs_single((Shared(2), x), {"a": (Shared(1), x), "b": (Shared(1), (x,))},
+                             threads=1, warmup=0, repeats=2)
+    trunk, head = 16 * 16 + 16, 2 * 16 + 2
+    assert res["multi_params"] == trunk + 2 * head
+    assert res["singles_params"] == 2 * (trunk + head)
+    assert res["params_ratio"] == pytest.approx((trunk + 2 * head) / (2 * (trunk + head)))
+    assert res["params_reduction_pct"] == pytest.approx(100 * (1 - res["params_ratio"]))
+    assert res["latency_ratio"] == pytest.approx(res["multi_ms"] / res["singles_ms"])
+    assert res["singles_ms"] == pytest.approx(sum(s["median_ms"] for s in res["singles"].values()))
+
+
+def test_fps_sweep_passes_the_count_and_inverts_latency():
+    seen = []
+
+    def make_frame(n):
+        seen.append(n)
+        return lambda: sum(range(1000 * n))
+
+    out = su.fps_sweep(make_frame, (1, 3), warmup=0, repeats=3)
+    assert seen == [1, 3] and list(out) == ["1", "3"]
+    for v in out.values():
+        assert math.isfinite(v["fps"]) and v["fps"] == pytest.approx(1000 / v["median_ms"])
