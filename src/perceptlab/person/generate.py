@@ -1,0 +1,197 @@
+"""Write the person twin to disk in the NICR layouts, cached by its configuration.
+
+``ensure_twin(data_dir, config)`` regenerates only when ``data_dir/twin_config.json``
+is missing or differs from ``config``; the new twin is built in a temporary folder and
+swapped in whole, so an interrupted generation never leaves half a dataset behind.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from perceptlab.io import atomic_path, write_json
+
+from .nicr import (
+    FRAMES_DIR,
+    MT_DIR,
+    OR_DIR,
+    DatasetFormatError,
+    read_depth,
+    write_multitask_sample,
+    write_orientation_sample,
+)
+from .scenes import KINECT2, POSTURES
+from .twin import (
+    BUILDINGS,
+    SPLITS,
+    TwinFrame,
+    full_frame,
+    object_sample,
+    person_identities,
+    person_sample,
+    random_person,
+    split_identities,
+)
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    """Size and make-up of one person twin (counts are per identity / per building)."""
+
+    seed: int = 0
+    n_identities: int = 12          # persons of the multi-task part: p0 .. p{n-1}
+    n_orientation_only: int = 4     # extra persons only in the orientation part
+    n_shared: int = 4               # multi-task persons also in the orientation part
+    per_posture: int = 12           # multi-task patches per identity and posture
+    per_orientation_person: int = 20
+    per_building: int = 40          # non-person patches per building
+    occlude_p: float = 0.3
+    min_distance: float = 1.0
+    max_distance: float = 10.0
+    n_frames: int = 12              # full frames (test persons, supermarket)
+    version: int = 1                # bump when the generator changes
+
+
+def _identities(cfg: TwinConfig, rng):
+    """Shapes and splits: multi-task and orientation-only persons are split separately
+    (so each split has both kinds); shared persons keep their multi-task split."""
+    n_all = cfg.n_identities + cfg.n_orientation_only
+    shapes = person_identities(n_all, rng)
+    mt_ids = list(range(cfg.n_identities))
+    split = split_identities(mt_ids, rng=rng)
+    split.update(split_identities(range(cfg.n_identities, n_all), rng=rng))
+    shared = [mt_ids[i] for i in rng.permutation(len(mt_ids))[:cfg.n_shared]]
+    or_ids = sorted(shared) + list(range(cfg.n_identities, n_all))
+    return shapes, split, mt_ids, or_ids
+
+
+def write_twin(out_dir, cfg: TwinConfig, progress: bool = False) -> dict:
+    """Generate the whole twin into ``out_dir`` (created); returns counts per part."""
+    from tqdm.auto import tqdm
+
+    out = Path(out_dir)
+    rng = np.random.default_rng(cfg.seed)
+    shapes, split, mt_ids, or_ids = _identities(cfg, rng)
+    counts: dict[str, int] = {}
+    jobs = [("mt", k, p) for k in mt_ids for p in POSTURES for _ in range(cfg.per_posture)]
+    jobs += [("or", k, "standing") for k in or_ids for _ in range(cfg.per_orientation_person)]
+    jobs += [("neg", b, None) for b in BUILDINGS for _ in range(cfg.per_building)]
+    for i, (kind, who, posture) in enumerate(tqdm(jobs, desc="person twin", disable=not progress)):
+        srng = np.random.default_rng([cfg.seed, i])
+        for _ in range(5):  # a few tries if the subject left the image
+            if kind == "neg":
+                s_split, kinds, _ = BUILDINGS[who]
+                s = object_sample(kinds[int(srng.integers(len(kinds)))], who, srng)
+            else:
+                spec = random_person(who, shapes[who], posture, srng, cfg.min_distance,
+                                     cfg.max_distance)
+                s = person_sample(spec, srng, occlude=kind == "mt" and srng.random() < cfg.occlude_p)
+                s_split = split[who]
+            if s is not None:
+                break
+        if s is None:
+            continue
+        base = f"{i:05d}_{10000 + i}"
+        if kind == "mt":
+            tape = f"p{who}_tape-{posture}-synthetic"
+            write_multitask_sample(out / MT_DIR, s_split, f"person-{posture}", tape, base,
+                                   s.depth_mm, s.mask, s.box, s.posture or "other",
+                                   extra={"Person_ID": f"p{who}", "Visible": s.info["visible"],
+                                          "Intrinsics": _intrinsics()})
+        elif kind == "or":
+            write_orientation_sample(out / OR_DIR, s_split, who,
+                                     f"p{who}-synthetic-Kinect{i % 5}-{i}-Take1",
+                                     s.depth_mm, s.mask, s.box, s.orientation_deg % 360.0)
+        else:
+            write_multitask_sample(out / MT_DIR, s_split, f"non-person-{who}", "tape-synthetic",
+                                   base, s.depth_mm, s.mask, s.box, "negative",
+                                   extra={"Object": s.info["kind"], "Intrinsics": _intrinsics()})
+        key = f"{kind}/{s_split}"
+        counts[key] = counts.get(key, 0) + 1
+    test_ids = [k for k, s in split.items() if s == "test"]
+    frng = np.random.default_rng([cfg.seed, 999])
+    for f in range(cfg.n_frames):
+        write_frame(out / FRAMES_DIR, f"supermarket-{f:04d}",
+                    full_frame({k: shapes[k] for k in test_ids}, frng, occlude_p=0.4))
+    counts["frames"] = cfg.n_frames
+    return counts
+
+
+def _intrinsics():
+    return {"fx": KINECT2.fx, "fy": KINECT2.fy, "cx": KINECT2.cx, "cy": KINECT2.cy,
+            "width": KINECT2.width, "height": KINECT2.height}
+
+
+def write_frame(folder, name: str, fr: TwinFrame) -> None:
+    """A full frame: 16-bit depth PNG (mm), 16-bit instance PNG, json with the persons."""
+    folder = Path(folder)
+    for suffix, img in (("_Depth.png", np.round(fr.depth * 1000).astype(np.uint16)),
+                        ("_Instances.png", fr.instance.astype(np.uint16))):
+        with atomic_path(folder / f"{name}{suffix}") as tmp:
+            cv2.imwrite(str(tmp), img)
+    write_json(folder / f"{name}.json", {"persons": fr.persons, "T_cw": fr.T_cw.tolist()})
+
+
+def load_frames(folder) -> list[TwinFrame]:
+    """The full frames written by :func:`write_frame` (an empty list if there are none)."""
+    folder = Path(folder)
+    frames = []
+    for jp in sorted(folder.glob("*.json")):
+        try:
+            meta = json.loads(jp.read_text())
+            persons = meta["persons"]
+            T = np.asarray(meta["T_cw"], float)
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            line = getattr(exc, "lineno", None)
+            raise DatasetFormatError(f"{jp}{f', line {line}' if line else ''}: bad frame json "
+                                     f"({exc})") from exc
+        depth = read_depth(jp.with_name(jp.stem + "_Depth.png")).astype(np.float32) / 1000
+        inst = read_depth(jp.with_name(jp.stem + "_Instances.png")).astype(np.int32)
+        if depth.shape != (KINECT2.height, KINECT2.width) or inst.shape != depth.shape:
+            raise DatasetFormatError(f"{jp}: frame images must be {KINECT2.width}x"
+                                     f"{KINECT2.height}, got {depth.shape[::-1]}")
+        frames.append(TwinFrame(depth, inst, persons, T))
+    return frames
+
+
+def ensure_twin(data_dir, cfg: TwinConfig, progress: bool = True) -> bool:
+    """Generate the twin into ``data_dir`` unless the cached one has this config.
+
+    Returns True when it (re)generated. The old folder is replaced only once the new
+    twin is complete.
+    """
+    data_dir = Path(data_dir)
+    stamp = data_dir / "twin_config.json"
+    want = asdict(cfg)
+    if stamp.exists():
+        try:
+            if json.loads(stamp.read_text()) == want:
+                return False
+        except json.JSONDecodeError:
+            pass
+    data_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{data_dir.name}.", dir=data_dir.parent))
+    try:
+        write_twin(tmp, cfg, progress=progress)
+        write_json(tmp / "twin_config.json", want)
+        old = data_dir.with_name(f".{data_dir.name}.old")
+        if data_dir.exists():
+            shutil.rmtree(old, ignore_errors=True)
+            data_dir.rename(old)
+        tmp.rename(data_dir)
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return True
+
+
+def splits_present(data_dir) -> dict[str, bool]:
+    d = Path(data_dir)
+    return {s: (d / MT_DIR / s).is_dir() for s in SPLITS}

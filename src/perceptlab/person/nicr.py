@@ -1,0 +1,272 @@
+"""Readers and writers of the two NICR on-disk layouts (paper 000 section IV).
+
+NICR Multi-Task Dataset (person / posture)::
+
+    <root>/<split>/<category>/instances/<tape>/<basename>_Depth.pgm   depth patch, uint16 mm
+    <root>/<split>/<category>/instances/<tape>/<basename>_Mask.png    full-frame mask (0/255)
+    <root>/<split>/<category>/json/<tape>/<basename>.json
+
+with ``split`` in train / valid / test, ``category`` like ``person-standing`` or
+``non-person-building-1``, ``tape`` ``p<id>_tape-...`` for persons. The json holds
+``Class`` (standing, squatting, sitting, other = person without posture, negative =
+non-person) and the patch's box in the frame, ``ROI_X``, ``ROI_Y``, ``ROI_Width``,
+``ROI_Height`` (the keys the reference loader reads); the twin adds ``Mean_Distance``
+and the camera ``Intrinsics``.
+
+NICR RGB-D Orientation Data Set (orientation, standing persons only)::
+
+    <root>/<split>/json/p<id>/<basename>.json                      "Degree", "ROI_x", "ROI_y"
+    <root>/<split>/small_patches/p<id>/<basename>_Depth.pgm        depth patch
+    <root>/<split>/small_patches/p<id>/<basename>_Mask.png         mask patch
+
+with ``split`` in training / validation / test and ``ROI_x`` = {"small": [x0, x1]}. If a
+patch file is missing, the full image under ``small/`` is cropped with the ROI, as the
+dataset's own package does.
+
+Every reader error names the file (and the json line where there is one).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from perceptlab.io import atomic_path, write_json
+
+MT_SPLITS = ("train", "valid", "test")
+OR_SPLITS = {"train": "training", "valid": "validation", "test": "test"}
+POSTURE_CLASSES = ("standing", "squatting", "sitting")
+CLASSES = POSTURE_CLASSES + ("other", "negative")
+MT_DIR, OR_DIR, FRAMES_DIR = "NICR-Multi-Task-Dataset", "NICR-RGB-D-Orientation-Data-Set", "frames"
+
+
+@dataclass
+class PatchRecord:
+    """One labelled patch. ``posture`` 0/1/2 (POSTURE_CLASSES) or -1 (none);
+    ``orientation_deg`` NaN where there is no label; ``depth_mm`` uint16 (h, w) and
+    ``mask`` bool (h, w) of the same shape."""
+
+    path: str
+    dataset: str  # "multitask" | "orientation"
+    split: str
+    category: str
+    person_id: str
+    is_person: int
+    posture: int
+    orientation_deg: float
+    depth_mm: np.ndarray
+    mask: np.ndarray
+
+
+class DatasetFormatError(ValueError):
+    """A file of a NICR layout that cannot be read or does not fit its partners."""
+
+
+# --------------------------------------------------------------------------- images
+
+
+def write_depth_pgm(path, depth_mm: np.ndarray) -> Path:
+    """uint16 depth in mm as a binary 16-bit PGM, atomically."""
+    depth_mm = np.asarray(depth_mm)
+    if depth_mm.dtype != np.uint16 or depth_mm.ndim != 2:
+        raise ValueError(f"{path}: depth must be a 2D uint16 array, got {depth_mm.dtype} "
+                         f"{depth_mm.shape}")
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), depth_mm):
+            raise OSError(f"{path}: cv2 could not write the PGM")
+    return Path(path)
+
+
+def write_mask_png(path, mask: np.ndarray) -> Path:
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), np.where(mask, 255, 0).astype(np.uint8)):
+            raise OSError(f"{path}: cv2 could not write the PNG")
+    return Path(path)
+
+
+def read_depth(path) -> np.ndarray:
+    """A 16-bit depth image (PGM or PNG) as uint16; DatasetFormatError naming the file."""
+    path = Path(path)
+    if not path.exists():
+        raise DatasetFormatError(f"{path}: depth file is missing")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None or img.ndim != 2 or img.size == 0:
+        raise DatasetFormatError(f"{path}: not a readable single-channel depth image")
+    if img.dtype != np.uint16:
+        raise DatasetFormatError(f"{path}: depth must be 16-bit, got {img.dtype}")
+    return img
+
+
+def read_mask(path) -> np.ndarray:
+    path = Path(path)
+    if not path.exists():
+        raise DatasetFormatError(f"{path}: mask file is missing")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None or img.size == 0:
+        raise DatasetFormatError(f"{path}: not a readable mask image")
+    if img.ndim == 3:
+        img = img[..., 0]
+    return img > 0
+
+
+def _read_json(path: Path) -> tuple[dict, str]:
+    if not path.exists():
+        raise DatasetFormatError(f"{path}: json file is missing")
+    text = path.read_text(encoding="utf-8", errors="replace")
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DatasetFormatError(f"{path}, line {exc.lineno}: invalid json ({exc.msg})") from exc
+    if not isinstance(obj, dict):
+        raise DatasetFormatError(f"{path}, line 1: expected a json object")
+    return obj, text
+
+
+def _where(path: Path, text: str, key: str) -> str:
+    """'file, line N' of a key in a json text (the file alone if the key is absent)."""
+    for i, line in enumerate(text.splitlines(), start=1):
+        if f'"{key}"' in line:
+            return f"{path}, line {i}"
+    return str(path)
+
+
+def _get(obj: dict, key: str, path: Path, text: str, kind=(int, float)):
+    if key not in obj:
+        raise DatasetFormatError(f"{path}: json lacks the key {key!r}")
+    v = obj[key]
+    if isinstance(v, bool) or not isinstance(v, kind):
+        raise DatasetFormatError(f"{_where(path, text, key)}: {key!r} has the wrong type "
+                                 f"({type(v).__name__})")
+    return v
+
+
+# --------------------------------------------------------------------------- multi-task
+
+
+def category_for(is_person: bool, posture_session: str | None, building: str | None) -> str:
+    return f"person-{posture_session}" if is_person else f"non-person-{building}"
+
+
+def write_multitask_sample(root, split, category, tape, basename, depth_mm, mask_patch, box,
+                           cls: str, frame_size=(512, 424), extra: dict | None = None):
+    """Write one Multi-Task sample (depth patch, full-frame mask, json)."""
+    if cls not in CLASSES:
+        raise ValueError(f"Class must be one of {CLASSES}, got {cls!r}")
+    base = Path(root) / split / category
+    x0, y0, x1, y1 = box
+    full = np.zeros((frame_size[1], frame_size[0]), bool)
+    full[y0:y1, x0:x1] = mask_patch
+    write_depth_pgm(base / "instances" / tape / f"{basename}_Depth.pgm", depth_mm)
+    write_mask_png(base / "instances" / tape / f"{basename}_Mask.png", full)
+    valid = depth_mm[mask_patch & (depth_mm > 0)]
+    meta = {"Class": cls, "ROI_X": int(x0), "ROI_Y": int(y0), "ROI_Width": int(x1 - x0),
+            "ROI_Height": int(y1 - y0),
+            "Mean_Distance": round(float(valid.mean()) / 1000, 3) if valid.size else 0.0}
+    meta.update(extra or {})
+    write_json(base / "json" / tape / f"{basename}.json", meta)
+
+
+def load_multitask(root, split: str) -> list[PatchRecord]:
+    """All samples of one split of the NICR Multi-Task layout under ``root``."""
+    if split not in MT_SPLITS:
+        raise ValueError(f"split must be one of {MT_SPLITS}, got {split!r}")
+    split_dir = Path(root) / split
+    if not split_dir.is_dir():
+        raise DatasetFormatError(f"{split_dir}: split folder is missing")
+    out = []
+    for jp in sorted(split_dir.glob("*/json/*/*.json")):
+        category, tape = jp.parents[2].name, jp.parent.name
+        obj, text = _read_json(jp)
+        cls = _get(obj, "Class", jp, text, str)
+        if cls not in CLASSES:
+            raise DatasetFormatError(f"{_where(jp, text, 'Class')}: unknown Class {cls!r}; "
+                                     f"expected one of {CLASSES}")
+        x, y, w, h = (_get(obj, k, jp, text, int) for k in
+                      ("ROI_X", "ROI_Y", "ROI_Width", "ROI_Height"))
+        inst = jp.parents[2] / "instances" / tape
+        depth_path = inst / f"{jp.stem}_Depth.pgm"
+        depth = read_depth(depth_path)
+        mask_path = inst / f"{jp.stem}_Mask.png"
+        full = read_mask(mask_path)
+        if w <= 0 or h <= 0 or x < 0 or y < 0 or y + h > full.shape[0] or x + w > full.shape[1]:
+            raise DatasetFormatError(f"{_where(jp, text, 'ROI_X')}: ROI ({x}, {y}, {w}, {h}) "
+                                     f"does not fit the mask {mask_path} of shape {full.shape}")
+        if depth.shape != (h, w):
+            raise DatasetFormatError(f"{depth_path}: depth patch is {depth.shape} but {jp} "
+                                     f"gives ROI {h}x{w}")
+        is_person = int(cls != "negative")
+        posture = POSTURE_CLASSES.index(cls) if cls in POSTURE_CLASSES else -1
+        pid = tape.split("_")[0] if category.startswith("person") else "negative"
+        out.append(PatchRecord(str(depth_path), "multitask", split, category, pid, is_person,
+                               posture, float("nan"), depth, full[y:y + h, x:x + w]))
+    return out
+
+
+# --------------------------------------------------------------------------- orientation
+
+
+def write_orientation_sample(root, split, person_id: int, basename, depth_mm, mask_patch, box,
+                             degree: float):
+    s = OR_SPLITS[split]
+    base = Path(root) / s
+    x0, y0, x1, y1 = box
+    pdir = f"p{person_id}"
+    write_depth_pgm(base / "small_patches" / pdir / f"{basename}_Depth.pgm", depth_mm)
+    write_mask_png(base / "small_patches" / pdir / f"{basename}_Mask.png", mask_patch)
+    write_json(base / "json" / pdir / f"{basename}.json",
+               {"Degree": round(float(degree), 3), "ROI_x": {"small": [int(x0), int(x1)]},
+                "ROI_y": {"small": [int(y0), int(y1)]}})
+
+
+def load_orientation(root, split: str) -> list[PatchRecord]:
+    """All samples of one split (train / valid / test) of the Orientation layout."""
+    if split not in OR_SPLITS:
+        raise ValueError(f"split must be one of {tuple(OR_SPLITS)}, got {split!r}")
+    split_dir = Path(root) / OR_SPLITS[split]
+    if not split_dir.is_dir():
+        raise DatasetFormatError(f"{split_dir}: split folder is missing")
+    out = []
+    for jp in sorted((split_dir / "json").glob("*/*.json")):
+        obj, text = _read_json(jp)
+        deg = _get(obj, "Degree", jp, text)
+        if not (np.isfinite(deg) and 0 <= deg < 360):
+            raise DatasetFormatError(f"{_where(jp, text, 'Degree')}: Degree {deg} is outside "
+                                     "[0, 360)")
+        rois = []
+        for key in ("ROI_x", "ROI_y"):
+            r = _get(obj, key, jp, text, dict).get("small")
+            if not (isinstance(r, list) and len(r) == 2 and all(isinstance(v, int) for v in r)
+                    and 0 <= r[0] < r[1]):
+                raise DatasetFormatError(f"{_where(jp, text, key)}: {key} must hold "
+                                         "'small': [start, stop]")
+            rois.append(r)
+        (x0, x1), (y0, y1) = rois
+        pdir = jp.parent.name
+        patch_dir = split_dir / "small_patches" / pdir
+        dpath = patch_dir / f"{jp.stem}_Depth.pgm"
+        mpath = patch_dir / f"{jp.stem}_Mask.png"
+        if dpath.exists():
+            depth, mask = read_depth(dpath), read_mask(mpath)
+        else:  # full images only: crop them, as the dataset's package does
+            dpath, mpath = split_dir / "small" / pdir / dpath.name, split_dir / "small" / pdir / mpath.name
+            depth, mask = read_depth(dpath)[y0:y1, x0:x1], read_mask(mpath)[y0:y1, x0:x1]
+        if depth.shape != (y1 - y0, x1 - x0) or mask.shape != depth.shape:
+            raise DatasetFormatError(f"{dpath}: patch {depth.shape} / mask {mask.shape} do not "
+                                     f"match the ROI {y1 - y0}x{x1 - x0} of {jp}")
+        out.append(PatchRecord(str(dpath), "orientation", split, "person-standing-orientation",
+                               pdir, 1, 0, float(deg), depth, mask))
+    return out
+
+
+def load_all(data_dir, split: str) -> list[PatchRecord]:
+    """Both datasets of one split under ``data_dir`` (either may be absent, not both)."""
+    d = Path(data_dir)
+    mt, ori = d / MT_DIR, d / OR_DIR
+    if not mt.is_dir() and not ori.is_dir():
+        raise DatasetFormatError(f"{d}: neither {MT_DIR}/ nor {OR_DIR}/ is there")
+    recs = load_multitask(mt, split) if mt.is_dir() else []
+    return recs + (load_orientation(ori, split) if ori.is_dir() else [])

@@ -1,0 +1,215 @@
+"""Depth region proposals, paper 000 section III (after the candidate generator of its [7]).
+
+depth image -> point cloud -> ground plane by RANSAC -> each point labelled *ground*,
+*object* or *fixed structure* (persons stand on the ground and have free space above
+their heads, so anything reaching above ``fixed_height`` is structure, not a candidate)
+-> object points projected onto a 2D histogram in the ground plane -> connected clusters
+of cells -> each cluster back-projected to its encasing image box -> a background-free
+depth patch (the box's depth crop plus the cluster's mask).
+
+All lengths in metres, depth images (H, W) float in metres with 0 = no return, boxes
+``(x0, y0, x1, y1)`` in pixels, half-open. The plane is ``(n, d)`` in the camera frame
+with unit normal ``n`` pointing up, so the height of a point ``p`` is ``n . p + d``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from perceptlab.sim import PinholeCamera
+
+GROUND, OBJECT, STRUCTURE = 1, 2, 3  # point labels (0: no return)
+
+
+@dataclass
+class Proposal:
+    """One region of interest: its image ``box``, the cluster ``mask`` inside the box
+    (bool, (y1-y0, x1-x0)), the number of points and their mean depth (m)."""
+
+    box: tuple[int, int, int, int]
+    mask: np.ndarray
+    n_points: int
+    mean_depth: float
+
+    def patch(self, depth: np.ndarray) -> np.ndarray:
+        """The background-free depth patch: the box's crop, zero outside the cluster."""
+        x0, y0, x1, y1 = self.box
+        return np.where(self.mask, depth[y0:y1, x0:x1], 0).astype(depth.dtype)
+
+
+def plane_from_pose(T_cw: np.ndarray) -> tuple[np.ndarray, float]:
+    """The world floor z = 0 as a camera-frame plane (n, d), n pointing up (world +z)."""
+    n = T_cw[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    return n, float(-n @ T_cw[:3, 3])
+
+
+def ransac_ground_plane(points: np.ndarray, rng: np.random.Generator, *, iterations: int = 80,
+                        threshold: float = 0.04, n_sample: int = 4000,
+                        up_hint=(0.0, -1.0, 0.0), max_tilt_deg: float = 30.0):
+    """Fit the ground plane to camera-frame ``points`` (N, 3) by RANSAC; returns (n, d).
+
+    Candidate planes through three random points are kept only if their normal is
+    within ``max_tilt_deg`` of ``up_hint`` (the camera's up, -y in OpenCV axes, for a
+    robot camera looking roughly level) and the camera is above them. The plane with
+    most inliers (|height| < ``threshold``) among ``n_sample`` random points is refined
+    by least squares on its inliers. ValueError if no plausible plane is found.
+    """
+    pts = np.asarray(points, float)
+    if len(pts) < 3:
+        raise ValueError(f"ransac_ground_plane: need at least 3 points, got {len(pts)}")
+    sub = pts[rng.choice(len(pts), min(n_sample, len(pts)), replace=False)]
+    up = np.asarray(up_hint, float) / np.linalg.norm(up_hint)
+    cos_tilt = np.cos(np.deg2rad(max_tilt_deg))
+    tri = sub[rng.integers(0, len(sub), (iterations, 3))]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(normals, axis=1)
+    ok = norm > 1e-9
+    normals[ok] /= norm[ok, None]
+    normals *= np.sign(normals @ up)[:, None] + (normals @ up == 0)[:, None]
+    d = -np.einsum("ij,ij->i", normals, tri[:, 0])
+    ok &= (normals @ up > cos_tilt) & (d > 0)  # plausible tilt, camera above the plane
+    if not ok.any():
+        raise ValueError("ransac_ground_plane: no plausible ground plane among the samples")
+    heights = sub @ normals[ok].T + d[ok]
+    counts = (np.abs(heights) < threshold).sum(0)
+    best = np.flatnonzero(ok)[int(np.argmax(counts))]
+    inl = sub[np.abs(sub @ normals[best] + d[best]) < threshold]
+    centroid = inl.mean(0)
+    n = np.linalg.svd(inl - centroid, full_matrices=False)[2][-1]
+    n = n if n @ up > 0 else -n
+    return n, float(-n @ centroid)
+
+
+def label_points(heights: np.ndarray, valid: np.ndarray, *, ground_tol: float = 0.1,
+                 fixed_height: float = 2.3) -> np.ndarray:
+    """Point labels (same shape): GROUND below ``ground_tol``, STRUCTURE above
+    ``fixed_height``, OBJECT in between, 0 where there is no return."""
+    lab = np.where(heights < ground_tol, GROUND, np.where(heights > fixed_height, STRUCTURE,
+                                                          OBJECT))
+    return np.where(valid, lab, 0).astype(np.uint8)
+
+
+@dataclass
+class RegionProposer:
+    """The candidate generator as an estimator: ``propose(depth) -> list[Proposal]``.
+
+    ``cell`` is the ground-histogram cell size (m), ``min_cell_points`` the points a
+    cell needs to count as occupied, ``min_points`` / ``min_top`` drop clusters with too
+    few points or lower than ``min_top`` m. ``plane`` None estimates the ground by RANSAC
+    on every frame (seeded by ``seed``); a known plane (n, d) skips it.
+    """
+
+    camera: PinholeCamera
+    cell: float = 0.1
+    min_cell_points: int = 3
+    min_points: int = 40
+    min_top: float = 0.4
+    ground_tol: float = 0.1
+    fixed_height: float = 2.3
+    max_range: float = 12.0
+    seed: int = 0
+
+    def propose(self, depth: np.ndarray, plane=None, *, return_labels: bool = False):
+        """Region proposals of one depth frame (H, W) in metres; see the module docstring.
+
+        With ``return_labels`` also returns the per-pixel point labels and cluster ids.
+        """
+        depth = np.asarray(depth, np.float32)
+        cam = self.camera
+        if depth.shape != (cam.height, cam.width):
+            raise ValueError(f"depth shape {depth.shape} != camera {(cam.height, cam.width)}")
+        valid = (depth > 0) & (depth < self.max_range)
+        pts = cam.rays * depth[..., None]
+        if plane is None:
+            rng = np.random.default_rng(self.seed)
+            plane = ransac_ground_plane(pts[valid], rng)
+        n, d = plane
+        heights = pts @ n + d
+        labels = label_points(heights, valid, ground_tol=self.ground_tol,
+                              fixed_height=self.fixed_height)
+        clusters = self._clusters(pts, labels, n)
+        props = self._boxes(clusters, depth, heights)
+        return (props, labels, clusters) if return_labels else props
+
+    def _clusters(self, pts: np.ndarray, labels: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Cluster id per pixel (0 = none) from the ground histogram of object points."""
+        # two in-plane axes: the camera's viewing direction and the right, both flattened
+        e1 = np.array([0.0, 0.0, 1.0]) - n[2] * n
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        r = self.max_range
+        n1, n2 = int(np.ceil(r / self.cell)), int(np.ceil(2 * r / self.cell))
+
+        def cells(mask):
+            p = pts[mask]
+            i = np.floor((p @ e1) / self.cell).astype(np.int64)
+            j = np.floor((p @ e2 + r) / self.cell).astype(np.int64)
+            inside = (i >= 0) & (i < n1) & (j >= 0) & (j < n2)
+            return np.where(inside, i * n2 + j, -1)
+
+        obj = labels == OBJECT
+        obj_cells = cells(obj)
+        hist = np.bincount(obj_cells[obj_cells >= 0], minlength=n1 * n2)
+        struct = labels == STRUCTURE
+        fixed = np.zeros(n1 * n2, bool)
+        s_cells = cells(struct)
+        fixed[s_cells[s_cells >= 0]] = True
+        occupied = (hist >= self.min_cell_points) & ~fixed
+        comp, _ = ndimage.label(occupied.reshape(n1, n2), structure=np.ones((3, 3)))
+        comp = comp.ravel()
+        out = np.zeros(labels.shape, np.int32)
+        out[obj] = np.where(obj_cells >= 0, comp[np.maximum(obj_cells, 0)], 0)
+        return out
+
+    def _boxes(self, clusters: np.ndarray, depth: np.ndarray, heights: np.ndarray):
+        props = []
+        for k, sl in enumerate(ndimage.find_objects(clusters), start=1):
+            if sl is None:
+                continue
+            m = clusters[sl] == k
+            npts = int(m.sum())
+            if npts < self.min_points or heights[sl][m].max() < self.min_top:
+                continue
+            ys, xs = sl
+            props.append(Proposal((xs.start, ys.start, xs.stop, ys.stop), m, npts,
+                                  float(depth[sl][m].mean())))
+        return props
+
+
+def match_persons(proposals, instance: np.ndarray, person_ids, *, min_cover: float = 0.5):
+    """Which proposal found which person (greedy, one each), paper 000 section V-E.
+
+    ``instance`` (H, W) is the rendered instance mask, ``person_ids`` the instance ids
+    of the persons (a person's chair may share its id). A proposal covers a person if
+    its mask holds at least ``min_cover`` of the person's visible pixels and the person
+    is the largest instance inside it. Returns (labels (P,) 0/1 per proposal,
+    matched person id or -1 per proposal, number of persons with a visible pixel).
+    """
+    person_ids = [int(p) for p in person_ids]
+    visible = {p: int((instance == p).sum()) for p in person_ids}
+    labels = np.zeros(len(proposals), int)
+    matched = np.full(len(proposals), -1)
+    taken: set[int] = set()
+    for i, pr in enumerate(proposals):
+        x0, y0, x1, y1 = pr.box
+        inst = instance[y0:y1, x0:x1][pr.mask]
+        ids, counts = np.unique(inst[inst > 0], return_counts=True)
+        if not len(ids):
+            continue
+        top = int(ids[np.argmax(counts)])
+        if top in visible and top not in taken and counts.max() >= min_cover * visible[top]:
+            labels[i], matched[i] = 1, top
+            taken.add(top)
+    return labels, matched, sum(v > 0 for v in visible.values())
+
+
+def proposal_recall(matched_per_frame, n_persons_per_frame) -> float:
+    """Share of the visible persons of all frames that some proposal covers."""
+    found = sum(int((np.asarray(m) >= 0).sum()) for m in matched_per_frame)
+    total = int(np.sum(n_persons_per_frame))
+    if total == 0:
+        raise ValueError("proposal_recall: the frames hold no visible person")
+    return found / total
