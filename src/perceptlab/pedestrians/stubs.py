@@ -1,0 +1,22 @@
+"""Tiny fixture for notebook 07: a small skeleton twin written as OpenPose JSON.
+
+``write_stubs(out_dir, seed)`` writes 6 training and 2 validation single-person clips per
+action and 4 multi-person scenes, 20 frames each (about 0.9 MB), in the on-disk form
+described in :mod:`perceptlab.pedestrians.data`. Deterministic for a given seed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .data import generate_twin, write_dataset
+
+TINY_CONFIG = {"version": 1, "per_action": {"train": 6, "val": 2}, "n_scenes": 4,
+               "people": [3, 4], "n_frames": 20}
+FULL_CONFIG = {"version": 1, "per_action": {"train": 30, "val": 10}, "n_scenes": 40,
+               "people": [2, 5], "n_frames": 20}
+
+
+def write_stubs(out_dir: Path, seed: int = 0) -> Path:
+    config = {**TINY_CONFIG, "seed": seed}
+    return write_dataset(Path(out_dir), generate_twin(config), config)
