@@ -39,6 +39,7 @@ def test_time_models_rows_share_and_one_model_at_a_time():
     assert built == [2, 6]
     assert [r["model"] for r in rows] == ["w2", "w6"]
     r = rows[1]
+    assert r["repeats"] == 2
     assert r["params"] == 8 * 6 + 6 and r["batch"] == 4 and r["threads"] == 1
     assert r["share_of_peak"] == pytest.approx(r["achieved_gflops"] / 5.0)
 
@@ -78,3 +79,20 @@ def test_fps_sweep_passes_the_count_and_inverts_latency():
     assert seen == [1, 3] and list(out) == ["1", "3"]
     for v in out.values():
         assert math.isfinite(v["fps"]) and v["fps"] == pytest.approx(1000 / v["median_ms"])
+
+
+def test_try_import_names_what_is_missing():
+    (sqrt, pi), why = su.try_import("math", "sqrt", "pi")
+    assert why is None and sqrt(4.0) == 2.0 and pi > 3
+    objs, why = su.try_import("math", "sqrt", "no_such_thing")
+    assert objs is None and "no_such_thing" in why
+    objs, why = su.try_import("perceptlab.no_such_package", "x")
+    assert objs is None and "cannot be imported" in why
+
+
+def test_time_models_budget_cuts_repeats_but_not_below_minimum():
+    x = torch.randn(2, 8)
+    rows = su.time_models({"lin": lambda: nn.Linear(8, 2)}, {"lin": x}, threads=(1,),
+                          peak={}, warmup=1, repeats=50, budget_s=0.0, min_repeats=4)
+    assert rows[0]["repeats"] == 4
+    assert rows[0]["share_of_peak"] is None  # no peak for this setting

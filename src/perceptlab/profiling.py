@@ -171,7 +171,7 @@ def profile_model(
     Returns ``{model, batch, params, gflops (per forward pass),
     median_ms, iqr_ms, p10_ms, p90_ms, hz (= 1000 / median_ms), achieved_gflops
     (= gflops / median seconds), share_of_peak (achieved / peak_gflops, None without
-    a peak), threads, device}``.
+    a peak), threads, repeats, device}``.
     """
     was_training = model.training
     model.to(device).eval()
@@ -199,6 +199,7 @@ def profile_model(
         "achieved_gflops": achieved,
         "share_of_peak": achieved / peak_gflops if peak_gflops else None,
         "threads": lat["threads"],
+        "repeats": lat["repeats"],
         "device": str(device),
     }
 

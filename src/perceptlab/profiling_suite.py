@@ -16,13 +16,30 @@ paper package.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable, Iterable, Mapping
 
 from torch import nn
 
 from .profiling import count_parameters, measure_latency, profile_model
 
-__all__ = ["backbone_summary", "fps_sweep", "multi_vs_single", "time_models"]
+__all__ = ["backbone_summary", "fps_sweep", "multi_vs_single", "time_models", "try_import"]
+
+
+def try_import(module: str, *names: str) -> tuple[tuple | None, str | None]:
+    """``(objects, None)`` if ``module`` has all ``names``, else ``(None, reason)``.
+
+    The notebook times models that other notebooks' packages provide; where one is not
+    there (yet), that part of the notebook is left out and the reason is reported.
+    """
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        return None, f"{module} cannot be imported ({exc})"
+    missing = [n for n in names if not hasattr(mod, n)]
+    if missing:
+        return None, f"{module} has no {', '.join(missing)}"
+    return tuple(getattr(mod, n) for n in names), None
 
 
 def _settings(threads: Iterable[int], cuda: bool) -> list[tuple[str, int | None]]:
@@ -39,6 +56,8 @@ def time_models(
     cuda: bool = False,
     warmup: int = 2,
     repeats: int = 10,
+    budget_s: float | None = None,
+    min_repeats: int = 3,
     progress: Callable | None = None,
 ) -> list[dict]:
     """Rows for every model (built by its factory, so only one lives at a time) and setting.
@@ -46,6 +65,9 @@ def time_models(
     ``inputs[name]`` is the example input (tensor or tuple) for model ``name``; ``peak``
     maps ``"1"``, ``"2"``, ... and ``"cuda"`` to the measured ceiling (GFLOP/s) that the
     row's ``share_of_peak`` divides by. ``progress`` wraps the iterable (e.g. tqdm).
+    With ``budget_s``, the first warm-up call is timed and the repeats are cut to about
+    ``budget_s`` seconds per row (never below ``min_repeats``), so a ResNeXt50 on one
+    thread does not take as many seconds as a DONet takes calls.
     """
     settings = _settings(threads, cuda)
     jobs = [(n, s) for n in models for s in settings]
@@ -55,10 +77,24 @@ def time_models(
             built.clear()  # free the previous network before building the next
             built[name] = models[name]()
         key = "cuda" if device == "cuda" else str(t)
+        n_rep, n_warm = repeats, warmup
+        if budget_s is not None and warmup > 0:
+            first = _first_call_s(built[name], inputs[name], t, device)
+            n_rep = max(min_repeats, min(repeats, int(budget_s / max(first, 1e-6))))
+            n_warm = warmup - 1
         rows.append(profile_model(built[name], inputs[name], threads=t, device=device,
-                                  warmup=warmup, repeats=repeats, peak_gflops=peak.get(key),
+                                  warmup=n_warm, repeats=n_rep, peak_gflops=peak.get(key),
                                   name=name))
     return rows
+
+
+def _first_call_s(model: nn.Module, x, threads, device) -> float:
+    """Seconds of one (warm-up) call of ``model`` on ``x`` with ``threads`` on ``device``."""
+    model.to(device).eval()
+    args = x if isinstance(x, tuple) else (x,)
+    args = tuple(a.to(device) if hasattr(a, "to") else a for a in args)
+    return measure_latency(lambda: model(*args), warmup=0, repeats=1, threads=threads,
+                           device=device)["median_ms"] / 1e3
 
 
 def backbone_summary(rows: list[dict]) -> dict[str, dict]:
