@@ -1,0 +1,109 @@
+"""VGG19 fc7 features (paper 004, section 2.1), cached on disk.
+
+fc7 is the 4096-value output of the second fully connected layer after its ReLU:
+torchvision ``vgg19`` ``features`` -> ``avgpool`` -> flatten -> ``classifier[:5]``
+(fc6, ReLU, dropout, fc7, ReLU) in eval mode, on ImageNet-normalised RGB resized to
+``size`` x ``size`` (224 in the paper). ImageNet weights are used only when found in the
+local torch hub cache (``torch.hub.get_dir()/checkpoints/vgg19-*.pth``); nothing is
+downloaded. Random weights are a stand-in that the caller has to allow explicitly.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torchvision
+
+from perceptlab.io import save_with
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def find_vgg19_weights(hub_dir=None) -> Path | None:
+    """Path of a cached torchvision VGG19 ImageNet checkpoint, or None."""
+    root = Path(hub_dir) if hub_dir is not None else Path(torch.hub.get_dir())
+    found = sorted((root / "checkpoints").glob("vgg19-*.pth"))
+    return found[0] if found else None
+
+
+class VGG19FC7(torch.nn.Module):
+    """VGG19 truncated at fc7: (B, 3, H, W) normalised images -> (B, 4096) features."""
+
+    def __init__(self, weights_path=None, seed: int = 0):
+        super().__init__()
+        if weights_path is None:
+            torch.manual_seed(seed)  # random weights: the same seed gives the same network
+            net = torchvision.models.vgg19(weights=None)
+        else:
+            net = torchvision.models.vgg19(weights=None)
+            net.load_state_dict(torch.load(weights_path, map_location="cpu", weights_only=True))
+        self.features, self.avgpool = net.features, net.avgpool
+        self.fc7 = net.classifier[:5]
+        self.eval()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fc7(torch.flatten(self.avgpool(self.features(x)), 1))
+
+
+def weights_id(weights_path, seed: int) -> str:
+    """A label for the weights: the checkpoint name, or ``random(seed=...)``."""
+    return Path(weights_path).name if weights_path is not None else f"random(seed={seed})"
+
+
+def load_images(paths, size: int) -> torch.Tensor:
+    """Read RGB images, resize to ``size`` x ``size`` (area), normalise: (N, 3, size, size)."""
+    out = np.empty((len(paths), size, size, 3), np.float32)
+    for i, p in enumerate(paths):
+        bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise FileNotFoundError(f"{p}: cannot read image")
+        if bgr.shape[:2] != (size, size):
+            bgr = cv2.resize(bgr, (size, size), interpolation=cv2.INTER_AREA)
+        out[i] = bgr[..., ::-1] / 255.0
+    out = (out - np.array(IMAGENET_MEAN, np.float32)) / np.array(IMAGENET_STD, np.float32)
+    return torch.from_numpy(out.transpose(0, 3, 1, 2).copy())
+
+
+def cache_key(paths, weights: str, size: int) -> str:
+    """SHA-256 over the image list (names and contents), the weights label and the size."""
+    h = hashlib.sha256(f"{weights}|{size}".encode())
+    for p in paths:
+        h.update(str(p).encode())
+        h.update(hashlib.sha256(Path(p).read_bytes()).digest())
+    return h.hexdigest()[:20]
+
+
+def extract_fc7(paths, *, size: int = 224, weights_path=None, seed: int = 0, batch_size: int = 16,
+                cache_dir=None, progress: bool = False) -> tuple[np.ndarray, dict]:
+    """fc7 features (N, 4096) float32 of the images at ``paths``, and an info dict.
+
+    With ``cache_dir`` the result is stored as ``vgg19_fc7_<key>.npy`` where the key hashes
+    the image list, the weights and ``size`` (:func:`cache_key`); a second call with the
+    same inputs reads it back instead of running the network. info: ``weights``, ``size``,
+    ``cached`` (bool), ``key``.
+    """
+    from tqdm.auto import tqdm
+
+    paths = [Path(p) for p in paths]
+    wid = weights_id(weights_path, seed)
+    key = cache_key(paths, wid, size)
+    info = {"weights": wid, "size": size, "key": key, "cached": False}
+    file = Path(cache_dir) / f"vgg19_fc7_{key}.npy" if cache_dir is not None else None
+    if file is not None and file.exists():
+        feats = np.load(file)
+        if feats.shape == (len(paths), 4096):
+            info["cached"] = True
+            return feats, info
+    net = VGG19FC7(weights_path, seed)
+    feats = np.empty((len(paths), 4096), np.float32)
+    with torch.inference_mode():
+        for i in tqdm(range(0, len(paths), batch_size), desc="VGG19 fc7", disable=not progress):
+            feats[i:i + batch_size] = net(load_images(paths[i:i + batch_size], size)).numpy()
+    if file is not None:
+        save_with(file, lambda p: np.save(p, feats))
+    return feats, info

@@ -1,0 +1,114 @@
+"""One training set of paper 004 end to end: LSA, the combined-domain model, the two
+domain-specific agents and the domain-relationship agent on Methods A and B (sections
+2.1-3.3). Every model keeps the epoch, and every sweep the configuration, with the lowest
+Eq. 1 RMSE on a validation part of the training set (the paper picked its minima on the
+test set; we do not, so our numbers are not optimistic in that way).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .experiment import (DOMAINS, TargetScaler, ckpt, config_name, config_tag, predict, score,
+                         split_validation, torch_threads, train_regressor)
+from .lsa import LSA
+from .models import (CombinedDomainModel, DomainRelationshipAgent, DomainSpecificAgent,
+                     arrange_method_a, arrange_method_b, grid_shape)
+
+
+def _agent_features(agent, X):
+    agent.eval()
+    with torch.no_grad():
+        out, hid = agent(torch.as_tensor(X), return_hidden=True)
+    return out.numpy(), hid.numpy()
+
+
+def _standardise(train, *others):
+    mu, sd = train.mean(0), train.std(0)
+    sd = np.where(sd > 1e-6, sd, 1.0)
+    return [((a - mu) / sd).astype(np.float32) for a in (train, *others)]
+
+
+def run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, *, n_components: int,
+            combined_sweep, agent_sweep, relation_cfg: dict, train_cfg: dict, seed: int = 0,
+            val_frac: float = 0.15, checkpoint_root=None, data_tag: str = "",
+            progress: bool = False, threads: int | None = 1) -> dict:
+    """Train and score every model of one training set.
+
+    F_* (N, 4096) fc7 features, y_* (N, 7) physical pose targets, d_* (N,) domain labels
+    ('indoor'/'outdoor'), loc_te (N_test,) location labels. ``combined_sweep`` /
+    ``agent_sweep``: lists of keyword dicts for CombinedDomainModel / DomainSpecificAgent;
+    ``train_cfg``: epochs, batch_size, optimizer. Returns LSA, per-config and per-model
+    scores (see :func:`experiment.score`) and the best model's name.
+    """
+    with torch_threads(threads):
+        return _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components,
+                        combined_sweep, agent_sweep, relation_cfg, train_cfg, seed, val_frac,
+                        checkpoint_root, data_tag, progress)
+
+
+def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, combined_sweep,
+             agent_sweep, relation_cfg, train_cfg, seed, val_frac, checkpoint_root, data_tag,
+             progress):
+    d_tr, d_te = np.asarray(d_tr), np.asarray(d_te)
+    rng = np.random.default_rng(seed)
+    val = split_validation(d_tr, val_frac, rng)
+    fit_ = ~val
+    lsa = LSA(n_components).fit(F_tr[fit_])
+    grid = grid_shape(n_components)
+    X_fit, X_val, X_te = (lsa.transform(F) for F in (F_tr[fit_], F_tr[val], F_te))
+    scaler = TargetScaler().fit(y_tr[fit_])
+    s_fit, s_val, s_te = (scaler.transform(y) for y in (y_tr[fit_], y_tr[val], y_te))
+    tag = dict(set=name, data=data_tag, k=n_components, **train_cfg)
+
+    def train(model, X, y, Xv, yv, label, cfg):
+        cdir = ckpt(checkpoint_root, name, f"{label}_{config_tag(**tag, label=label, **cfg)}")
+        return train_regressor(model, X, y, Xv, yv, seed=seed, checkpoint_dir=cdir,
+                               progress=progress, desc=f"{name} {label}", **train_cfg)
+
+    def scored(pred_std):
+        return score(s_te, pred_std, y_te, scaler.inverse(pred_std), d_te, loc_te)
+
+    res = {"lsa": lsa, "grid": grid, "n_train": int(len(y_tr)), "n_val": int(val.sum()),
+           "combined": [], "agents": {}}
+    # --- combined-domain single model (section 2.1.1), one run per configuration
+    best_val = np.inf
+    for cfg in combined_sweep:
+        r = train(CombinedDomainModel(grid, **cfg), X_fit, s_fit, X_val, s_val, "combined", cfg)
+        entry = {"config": cfg, "name": config_name(cfg),
+                 "val_rmse": r.history[r.best_epoch]["val_rmse"], "best_epoch": r.best_epoch,
+                 "score": scored(predict(r.model, X_te))}
+        res["combined"].append(entry)
+        if entry["val_rmse"] < best_val:
+            best_val, res["single"] = entry["val_rmse"], entry
+    # --- domain-specific agents (section 2.1.2), each on its own domain only
+    agents = {}
+    for dom in DOMAINS:
+        m_fit, m_val = d_tr[fit_] == dom, d_tr[val] == dom
+        dscale = TargetScaler().fit(y_tr[fit_][m_fit])
+        best = None
+        for cfg in agent_sweep:
+            r = train(DomainSpecificAgent(grid, **cfg), X_fit[m_fit],
+                      dscale.transform(y_tr[fit_][m_fit]), X_val[m_val],
+                      dscale.transform(y_tr[val][m_val]), f"agent_{dom}", cfg)
+            v = r.history[r.best_epoch]["val_rmse"]
+            if best is None or v < best[0]:
+                best = (v, r.model, cfg)
+        agents[dom] = best[1]
+        res["agents"][dom] = {"config": best[2], "name": config_name(best[2]), "val_rmse": best[0]}
+    # --- domain-relationship agent on Methods A and B
+    feats = {k: [_agent_features(agents[d], X) for d in DOMAINS]
+             for k, X in (("fit", X_fit), ("val", X_val), ("test", X_te))}
+    for method, arrange, idx in (("ensemble_a", arrange_method_a, 0),
+                                 ("ensemble_b", arrange_method_b, 1)):
+        A = [arrange([f[idx] for f in feats[k]]).numpy() for k in ("fit", "val", "test")]
+        A_fit, A_val, A_te = _standardise(*A)
+        rel = DomainRelationshipAgent(len(DOMAINS), A_fit.shape[2], **relation_cfg)
+        r = train(rel, A_fit, s_fit, A_val, s_val, method, relation_cfg)
+        res[method] = {"val_rmse": r.history[r.best_epoch]["val_rmse"],
+                       "best_epoch": r.best_epoch, "score": scored(predict(r.model, A_te))}
+    vals = {"single": res["single"]["val_rmse"], "ensemble_a": res["ensemble_a"]["val_rmse"],
+            "ensemble_b": res["ensemble_b"]["val_rmse"]}
+    res["best_model"] = min(vals, key=vals.get)
+    return res
