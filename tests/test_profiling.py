@@ -110,3 +110,13 @@ def test_peak_gflops_table_keys_follow_threads():
     before = torch.get_num_threads()
     pf.peak_gflops_table((1, 2), n=64, repeats=1, cuda=False)
     assert torch.get_num_threads() == before
+
+
+def test_limit_threads_sets_torch_and_blas_and_restores():
+    from threadpoolctl import threadpool_info
+
+    before = torch.get_num_threads()
+    with pf.limit_threads(1) as n:
+        assert n == 1 and torch.get_num_threads() == 1
+        assert all(p["num_threads"] == 1 for p in threadpool_info())
+    assert torch.get_num_threads() == before

@@ -96,3 +96,11 @@ def test_time_models_budget_cuts_repeats_but_not_below_minimum():
                           peak={}, warmup=1, repeats=50, budget_s=0.0, min_repeats=4)
     assert rows[0]["repeats"] == 4
     assert rows[0]["share_of_peak"] is None  # no peak for this setting
+
+
+def test_rows_markdown_columns_and_missing_values():
+    text = su.rows_markdown([{"model": "a", "median_ms": 1.23456, "params": 5}],
+                            {"model": "model", "median_ms": "ms", "params": "params", "x": "x"})
+    lines = text.splitlines()
+    assert lines[0] == "| model | ms | params | x |" and lines[1] == "|---|---|---|---|"
+    assert lines[2] == "| a | 1.235 | 5 | – |"

@@ -96,3 +96,14 @@ def test_compare_variants_failure_inside_a_variant_is_reported():
     res = pv.compare_variants(NoBF16(), torch.randn(2, 1, 8, 8), ("bf16_autocast",),
                               warmup=0, repeats=1)
     assert res["bf16_autocast"] == {"failed": "RuntimeError: bf16 kernel missing"}
+
+
+def test_as_module_casts_outputs_and_reaches_inner_layers():
+    model = TwoHead()
+    runner = pv.make_variant("bf16_autocast", model)
+    wrapped = pv.as_module(runner)
+    out = wrapped.eval()(torch.randn(2, 1, 8, 8))
+    assert set(out) == {"a", "b"} and out["a"].dtype == torch.float32
+    assert wrapped.a.out_features == 3  # looked up on the prepared copy
+    with pytest.raises(AttributeError):
+        _ = pv.as_module(lambda x: x).no_such_layer

@@ -28,6 +28,7 @@ __all__ = [
     "count_flops",
     "count_parameters",
     "cuda_status",
+    "limit_threads",
     "matmul_peak_gflops",
     "measure_latency",
     "peak_gflops_table",
@@ -48,6 +49,19 @@ def _num_threads(threads: int | None):
         yield torch.get_num_threads()
     finally:
         torch.set_num_threads(old)
+
+
+@contextmanager
+def limit_threads(threads: int):
+    """Limit torch *and* the BLAS/OpenMP pools numpy and scipy use to ``threads``.
+
+    ``measure_latency(threads=...)`` sets torch's count only; a numpy pipeline (the region
+    proposals of paper 000, "4 ms on a single CPU core") needs this to run on one core.
+    """
+    from threadpoolctl import threadpool_limits
+
+    with _num_threads(threads), threadpool_limits(limits=int(threads)):
+        yield int(threads)
 
 
 def _default_sync(device: str | torch.device) -> Callable[[], None] | None:

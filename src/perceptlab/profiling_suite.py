@@ -23,7 +23,26 @@ from torch import nn
 
 from .profiling import count_parameters, measure_latency, profile_model
 
-__all__ = ["backbone_summary", "fps_sweep", "multi_vs_single", "time_models", "try_import"]
+__all__ = ["ROW_COLUMNS", "backbone_summary", "fps_sweep", "multi_vs_single", "rows_markdown",
+           "time_models", "try_import"]
+
+# the columns of a results row (issue 9 section 1): key -> header
+ROW_COLUMNS = {"model": "model", "batch": "batch", "threads": "threads", "device": "device",
+               "median_ms": "median ms", "iqr_ms": "IQR ms", "hz": "Hz", "params": "params",
+               "gflops": "GFLOPs", "achieved_gflops": "GFLOP/s", "share_of_peak": "share of peak"}
+
+
+def rows_markdown(rows: list[dict], columns: Mapping[str, str] = ROW_COLUMNS) -> str:
+    """A Markdown table of ``rows`` (dicts) with ``columns`` (key -> header); floats to 4
+    significant digits, a missing or None value as a dash."""
+    def fmt(v):
+        if v is None:
+            return "–"
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(columns.values()) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(fmt(r.get(k)) for k in columns) + " |" for r in rows]
+    return "\n".join(lines)
 
 
 def try_import(module: str, *names: str) -> tuple[tuple | None, str | None]:

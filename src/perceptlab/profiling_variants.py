@@ -33,7 +33,8 @@ from torch import nn
 
 from .profiling import cuda_status, measure_latency
 
-__all__ = ["VARIANTS", "VariantUnavailable", "compare_variants", "flatten_outputs", "make_variant"]
+__all__ = ["VARIANTS", "VariantUnavailable", "as_module", "compare_variants", "flatten_outputs",
+           "make_variant"]
 
 
 class VariantUnavailable(RuntimeError):
@@ -49,6 +50,44 @@ def flatten_outputs(out) -> list[torch.Tensor]:
     if isinstance(out, tuple | list):
         return [t for o in out for t in flatten_outputs(o)]
     raise TypeError(f"cannot compare a model output of type {type(out).__name__}")
+
+
+def _float_cpu(out):
+    if isinstance(out, torch.Tensor):
+        return out.detach().float().cpu()
+    if isinstance(out, Mapping):
+        return {k: _float_cpu(v) for k, v in out.items()}
+    if isinstance(out, tuple | list):
+        return type(out)(_float_cpu(v) for v in out)
+    return out
+
+
+class _RunnerModule(nn.Module):
+    def __init__(self, runner: Callable):
+        super().__init__()
+        self.runner = runner
+        inner = getattr(runner, "model", None)
+        # evaluation code may read e.g. ``model.fc.out_features``: let it see the real layers
+        self.inner = inner if isinstance(inner, nn.Module) else None
+
+    def forward(self, *args):
+        return _float_cpu(self.runner(args[0] if len(args) == 1 else args))
+
+    def __getattr__(self, name):
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            inner = super().__getattr__("inner")
+            if inner is None:
+                raise
+            return getattr(inner, name)
+
+
+def as_module(runner: Callable) -> nn.Module:
+    """A runner wrapped as an ``nn.Module`` whose outputs are float32 CPU tensors (same
+    structure), so a paper package's ``predict(model, data)`` can score any variant.
+    Attributes the wrapper lacks are looked up on ``runner.model``."""
+    return _RunnerModule(runner)
 
 
 def _to(x, **kw):
