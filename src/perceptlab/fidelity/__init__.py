@@ -1,0 +1,61 @@
+"""Paper 003, "Teach me to Tango: Fidelity Estimation of Visual Odometry Systems for Robust
+Navigation": the simulated Tango twin, its visual odometry, error-rate labels, and the
+classical features and regressors of the baseline (notebook 01).
+
+Public names:
+
+- twin (:mod:`.twin`, :mod:`.flights`): ``TwinConfig``, ``tango_room``, ``simulate_flight``,
+  ``write_flight``, ``generate_twin``, ``ensure_twin``, ``flight_dirs``, ``plan_waypoints``,
+  ``sample_flight``, ``imu_measurements``, ``Flight``.
+- TUM RGB-D layout (:mod:`.tum`): ``Trajectory``, ``read_trajectory``, ``write_trajectory``,
+  ``read_file_list``, ``write_file_list``, ``ImuData``, ``read_imu``, ``write_imu``,
+  ``Intrinsics``, ``read_intrinsics``, ``write_intrinsics``, ``Sequence``, ``load_sequence``,
+  ``associate``, ``read_blank``, ``TumFormatError``.
+- labels (:mod:`.labels`, section 2.2): ``error_rate_labels``, ``labels_from_files``,
+  ``ErrorRateLabels``, ``finite_difference``.
+- odometry (:mod:`.odometry`): ``RGBDOdometry``, ``TrackInfo``, ``run_on_sequence``.
+- stubs (:mod:`.stubs`): ``write_stubs``, ``stub_config``.
+"""
+
+from .flights import Flight, imu_measurements, plan_waypoints, sample_flight
+from .labels import ErrorRateLabels, error_rate_labels, finite_difference, labels_from_files
+from .odometry import RGBDOdometry, TrackInfo, run_on_sequence
+from .stubs import stub_config, write_stubs
+from .tum import (
+                  ImuData,
+                  Intrinsics,
+                  Sequence,
+                  Trajectory,
+                  TumFormatError,
+                  associate,
+                  load_sequence,
+                  read_blank,
+                  read_file_list,
+                  read_imu,
+                  read_intrinsics,
+                  read_trajectory,
+                  write_file_list,
+                  write_imu,
+                  write_intrinsics,
+                  write_trajectory,
+)
+from .twin import (
+                  TwinConfig,
+                  ensure_twin,
+                  flight_dirs,
+                  generate_twin,
+                  simulate_flight,
+                  tango_room,
+                  write_flight,
+)
+
+__all__ = [
+    "Flight", "imu_measurements", "plan_waypoints", "sample_flight",
+    "ErrorRateLabels", "error_rate_labels", "finite_difference", "labels_from_files",
+    "RGBDOdometry", "TrackInfo", "run_on_sequence", "stub_config", "write_stubs",
+    "ImuData", "Intrinsics", "Sequence", "Trajectory", "TumFormatError", "associate",
+    "load_sequence", "read_blank", "read_file_list", "read_imu", "read_intrinsics",
+    "read_trajectory", "write_file_list", "write_imu", "write_intrinsics", "write_trajectory",
+    "TwinConfig", "ensure_twin", "flight_dirs", "generate_twin", "simulate_flight",
+    "tango_room", "write_flight",
+]

@@ -1,0 +1,153 @@
+"""Quadcopter flights and their IMU, for the Tango twin (paper 003, section 2.1).
+
+A flight is a chain of minimum-jerk moves between waypoints with hovers in between, some
+of them "sheet passes" that stop close in front of a white sheet and look at it. The
+attitude follows from the acceleration as a quadcopter's does (thrust along body z, so
+it tilts into every acceleration), with the yaw steered towards a look target.
+
+Frames: world z up (metres); body x forward, y left, z up; the camera looks along body x,
+pitched down by ``cam_pitch_deg``, with OpenCV axes (x right, y down, z forward).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import so3_log
+
+GRAVITY = 9.81  # m/s^2
+
+
+@dataclass(frozen=True)
+class Flight:
+    """A sampled flight: ``t`` (N,) s, body position ``p`` (N, 3) m, velocity ``v``, acceleration
+    ``a`` (N, 3) in world, body attitude ``R_wb`` (N, 3, 3), and camera pose ``T_wc`` (N, 4, 4)."""
+
+    t: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    R_wb: np.ndarray
+    T_wc: np.ndarray
+
+
+def min_jerk(tau: np.ndarray) -> np.ndarray:
+    """Minimum-jerk blend 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1] (zero velocity and
+    acceleration at both ends: the drone starts and stops smoothly)."""
+    tau = np.clip(tau, 0.0, 1.0)
+    return tau**3 * (10 - 15 * tau + 6 * tau**2)
+
+
+def plan_waypoints(rng: np.random.Generator, room_size, sheets, duration_s: float,
+                   p_sheet: float = 0.35, margin: float = 1.2, z_range=(0.9, 1.9),
+                   speed: float = 0.6, yaw_rate: float = 0.9):
+    """Waypoints (times (K,), positions (K, 3), yaws (K,)) covering ``duration_s``.
+
+    Each move goes to a random point (margin ``margin`` m from the walls) looking at a
+    random wall point, or, with probability ``p_sheet``, to 0.7-1.2 m in front of a
+    sheet (``sheets``: rectangles with ``center`` and inward ``normal``) looking at it.
+    Move time = distance / ``speed`` + turn / ``yaw_rate``, plus a hover of 0-1.5 s.
+    """
+    W, D, _ = room_size
+    lo, hi = np.array([margin, margin, z_range[0]]), np.array([W - margin, D - margin, z_range[1]])
+
+    def pick():
+        """Next waypoint and the point it looks at."""
+        if sheets and rng.random() < p_sheet:
+            s = sheets[rng.integers(len(sheets))]
+            q = s.center + s.normal * rng.uniform(0.7, 1.2) + rng.normal(0, 0.15, 3) * [1, 1, 0.5]
+            q = np.clip(q, [0.6, 0.6, z_range[0]], [W - 0.6, D - 0.6, z_range[1]])
+            return q, s.center + rng.normal(0, 0.2, 3)
+        q = rng.uniform(lo, hi)
+        along = rng.uniform(0.5, W - 0.5)
+        return q, [np.array([along, 0, 1.4]), np.array([along, D, 1.4]),
+                   np.array([0, along, 1.4]), np.array([W, along, 1.4])][rng.integers(4)]
+
+    def heading(q, target, yaw):
+        d = np.asarray(target)[:2] - q[:2]
+        return yaw + (np.arctan2(d[1], d[0]) - yaw + np.pi) % (2 * np.pi) - np.pi  # shortest
+
+    p, target = pick()
+    yaw = heading(p, target, 0.0)
+    t = rng.uniform(0.3, 1.0)  # initial hover
+    times, pos, yaws = [0.0, t], [p, p], [yaw, yaw]
+    while t < duration_s:
+        q, target = pick()
+        new_yaw = heading(q, target, yaw)
+        move = np.linalg.norm(q - p) / speed + abs(new_yaw - yaw) / yaw_rate
+        t += max(move, 1.0)
+        times.append(t), pos.append(q), yaws.append(new_yaw)
+        hover = rng.uniform(0.0, 1.5)
+        if hover > 0.2:
+            t += hover
+            times.append(t), pos.append(q), yaws.append(new_yaw)
+        p, yaw = q, new_yaw
+    return np.array(times), np.array(pos), np.array(yaws)
+
+
+def sample_flight(times, pos, yaws, t: np.ndarray, cam_pitch_deg: float = 8.0) -> Flight:
+    """The flight through the waypoints sampled at ``t`` (N,) s (finely: derivatives are
+    taken by finite differences of the minimum-jerk path, exact up to O(dt^2))."""
+    k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    tau = (t - times[k]) / (times[k + 1] - times[k])
+    s = min_jerk(tau)[:, None]
+    p = pos[k] + s * (pos[k + 1] - pos[k])
+    yaw = yaws[k] + s[:, 0] * (yaws[k + 1] - yaws[k])
+    v = np.gradient(p, t, axis=0)
+    a = np.gradient(v, t, axis=0)
+    # Differential flatness: thrust (body z) along a + g e3, heading from the yaw.
+    b3 = a + np.array([0, 0, GRAVITY])
+    b3 /= np.linalg.norm(b3, axis=1, keepdims=True)
+    heading = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], 1)
+    b2 = np.cross(b3, heading)
+    b2 /= np.linalg.norm(b2, axis=1, keepdims=True)
+    b1 = np.cross(b2, b3)
+    R_wb = np.stack([b1, b2, b3], axis=2)
+    c, sn = np.cos(np.deg2rad(cam_pitch_deg)), np.sin(np.deg2rad(cam_pitch_deg))
+    # Camera axes in body coordinates: z forward and pitched down, x right (-y_b), y down.
+    z_c = np.array([c, 0, -sn])
+    x_c = np.array([0, -1.0, 0])
+    R_bc = np.stack([x_c, np.cross(z_c, x_c), z_c], axis=1)
+    T_wc = np.tile(np.eye(4), (len(t), 1, 1))
+    T_wc[:, :3, :3] = R_wb @ R_bc
+    T_wc[:, :3, 3] = p
+    return Flight(t, p, v, a, R_wb, T_wc)
+
+
+def body_rates(R_wb: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Body-frame angular velocity (N, 3) rad/s from attitudes (N, 3, 3) by central differences."""
+    rel = np.einsum("nji,njk->nik", R_wb[:-1], R_wb[1:])  # R_k^T R_{k+1}
+    w = so3_log(rel) / np.diff(t)[:, None]
+    mid = np.vstack([w[:1], 0.5 * (w[1:] + w[:-1]), w[-1:]])  # back onto the samples
+    return mid
+
+
+def imu_measurements(flight: Flight, rng: np.random.Generator, accel_noise: float = 0.08,
+                     gyro_noise: float = 0.004, accel_bias: float = 0.06,
+                     gyro_bias: float = 0.003, bias_walk: float = 0.002,
+                     gravity_noise: float = 0.003) -> np.ndarray:
+    """The 9 IMU values (N, 9) at the flight's samples, in the body frame.
+
+    Accelerometer: specific force R_wb^T (a + g e3) m/s^2; gyroscope: body rates rad/s;
+    gravity: the unit direction of gravity R_wb^T (-e3) (the gravity sensor of the
+    Android phone in a Tango, a fused estimate, so small noise). Each of the first two has
+    a constant bias (std ``*_bias``) plus a random walk (``bias_walk`` per sqrt(s)) and
+    white noise (std per sample ``*_noise``), phone-grade MEMS magnitudes.
+    """
+    n = len(flight.t)
+    dt = np.diff(flight.t, prepend=flight.t[0])
+    f = np.einsum("nji,nj->ni", flight.R_wb, flight.a + np.array([0, 0, GRAVITY]))
+    w = body_rates(flight.R_wb, flight.t)
+    g = np.einsum("nji,j->ni", flight.R_wb, np.array([0, 0, -1.0]))
+
+    def bias(b0):
+        walk = np.cumsum(rng.normal(0, 1, (n, 3)) * np.sqrt(dt)[:, None], axis=0)
+        return rng.normal(0, b0, 3) + bias_walk * walk
+
+    f = f + bias(accel_bias) + rng.normal(0, accel_noise, (n, 3))
+    w = w + bias(gyro_bias) + rng.normal(0, gyro_noise, (n, 3))
+    g = g + rng.normal(0, gravity_noise, (n, 3))
+    g /= np.linalg.norm(g, axis=1, keepdims=True)
+    return np.hstack([f, w, g])

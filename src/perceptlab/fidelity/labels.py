@@ -1,0 +1,107 @@
+"""Error-rate labels (paper 003, section 2.2).
+
+The estimate (Tango; here our odometry) is put in the ground-truth (VICON) frame by one
+least-squares rigid fit over the whole sequence; the per-timestamp error vector, its norm,
+and the finite difference of the norm over time give one label per image: the rate of
+change of the error magnitude, in m/s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry import apply_alignment, umeyama_alignment
+from .tum import Trajectory, TumFormatError, associate
+
+
+@dataclass(frozen=True)
+class ErrorRateLabels:
+    """Labels of one sequence; every array has one row per associated estimate pose.
+
+    t (N,) s; est_index, gt_index (N,) rows of the two trajectories; gt_xyz, est_xyz
+    (unaligned), aligned_xyz (N, 3) m; error_xyz = aligned - gt (N, 3) m; error_norm (N,)
+    m; rate (N,) m/s = d|e|/dt (the paper's label); rate_xyz (N, 3) m/s = d|e_axis|/dt;
+    rate_mean_axes (N,) their mean over x, y, z (the label the paper's SVR used,
+    section 3.2); R (3, 3), t_align (3,), scale: the alignment est -> gt.
+    """
+
+    t: np.ndarray
+    est_index: np.ndarray
+    gt_index: np.ndarray
+    gt_xyz: np.ndarray
+    est_xyz: np.ndarray
+    aligned_xyz: np.ndarray
+    error_xyz: np.ndarray
+    error_norm: np.ndarray
+    rate: np.ndarray
+    rate_xyz: np.ndarray
+    rate_mean_axes: np.ndarray
+    R: np.ndarray
+    t_align: np.ndarray
+    scale: float
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def ate_rmse(self) -> float:
+        """Absolute trajectory error after alignment, RMSE over poses (m)."""
+        return float(np.sqrt(np.mean(np.sum(self.error_xyz**2, axis=1))))
+
+
+def finite_difference(t, x) -> np.ndarray:
+    """d x / d t at every sample: central differences inside, one-sided at the two ends.
+
+    ``t`` (N,) strictly increasing s, ``x`` (N,) or (N, k); returns the same shape as x.
+    Non-uniform spacing is handled (second-order accurate, as numpy.gradient).
+    """
+    t = np.asarray(t, float)
+    if len(t) < 2:
+        raise ValueError(f"finite_difference: need at least 2 samples, got {len(t)}")
+    return np.gradient(np.asarray(x, float), t, axis=0)
+
+
+def error_rate_labels(estimate: Trajectory, groundtruth: Trajectory, max_dt: float = 0.02,
+                      with_scale: bool = False, min_pairs: int = 10) -> ErrorRateLabels:
+    """Associate, align (Umeyama, whole sequence), and differentiate the error (section 2.2).
+
+    ``max_dt`` (s): nearest-timestamp association tolerance. ``with_scale``: a similarity
+    instead of a rigid fit (for monocular estimates; the Tango, like an RGB-D odometry,
+    is metric, so the paper's fit is rigid). A degenerate estimate (all poses on a point or
+    a line) is aligned by its centroid alone. Raises :class:`TumFormatError` naming both
+    files when fewer than ``min_pairs`` timestamps associate.
+    """
+    ie, ig = associate(estimate.t, groundtruth.t, max_dt)
+    if len(ie) < max(min_pairs, 3):
+        raise TumFormatError(estimate.source or "estimate", None,
+                             f"only {len(ie)} timestamps associate with "
+                             f"{groundtruth.source or 'ground truth'} within {max_dt} s; "
+                             f"need at least {max(min_pairs, 3)} to align")
+    est, gt, t = estimate.xyz[ie], groundtruth.xyz[ig], estimate.t[ie]
+    try:
+        R, ta, s = umeyama_alignment(est, gt, with_scale=with_scale)
+    except ValueError as exc:
+        if "degenerate" not in str(exc):
+            raise
+        # An estimate that never moved (or moved on a line) fixes no rotation: align the
+        # centroids only, so a stuck odometry still gets labels (its error is the motion).
+        R, s = np.eye(3), 1.0
+        ta = gt.mean(0) - est.mean(0)
+    aligned = apply_alignment(R, ta, s, est)
+    err = aligned - gt
+    norm = np.linalg.norm(err, axis=1)
+    rate = finite_difference(t, norm)
+    rate_xyz = finite_difference(t, np.abs(err))
+    return ErrorRateLabels(t, ie, ig, gt, est, aligned, err, norm, rate, rate_xyz,
+                           rate_xyz.mean(axis=1), R, ta, float(s))
+
+
+def labels_from_files(estimate_path, groundtruth_path, **kw) -> ErrorRateLabels:
+    """:func:`error_rate_labels` of two TUM trajectory files."""
+    from .tum import read_trajectory
+
+    return error_rate_labels(read_trajectory(Path(estimate_path)),
+                             read_trajectory(Path(groundtruth_path)), **kw)

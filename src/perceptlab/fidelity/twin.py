@@ -1,0 +1,257 @@
+"""The fidelity twin: a VICON lab with white sheets, quadcopter flights, a Tango stand-in.
+
+Paper 003 (section 2.1) flew a quadcopter carrying a Google Tango through a VICON room in
+which white sheets were hung "to purposefully provide feature-poor localization areas".
+Here :func:`tango_room` builds such a room with :mod:`perceptlab.sim`, :mod:`.flights`
+flies through it, every camera frame is rendered (RGB with read noise and motion blur;
+Kinect-like depth: axial noise, holes, disparity-quantised steps), the odometry of
+:mod:`.odometry` tracks the frames, and
+:func:`write_flight` stores it all in the TUM RGB-D layout (:mod:`.tum`). The only cause
+of odometry error is what the images show, as in the paper.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry import rotmat_to_quat, se3_inverse
+from ..io import write_json, write_text
+from ..sim import PinholeCamera, render, sensors
+from ..sim import textures as tx
+from ..sim.scenes import CLUTTER, SHEET, WALL, clutter_boxes, room, wall_panel
+from .flights import imu_measurements, plan_waypoints, sample_flight
+from .odometry import RGBDOdometry
+from .tum import (
+    Intrinsics,
+    write_depth,
+    write_file_list,
+    write_imu,
+    write_intrinsics,
+    write_rgb,
+    write_trajectory,
+)
+
+BLANK_CLASSES = (SHEET,)  # class ids counted as blank (featureless) in view
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    """Everything that decides the twin's files; a cached twin is reused only if equal.
+
+    width/height px, hfov_deg, fps Hz (camera), imu_per_frame (IMU and VICON samples per
+    image), duration_s per flight, n_sheets white sheets (3.2 x 2.8 m, floor to near the
+    ceiling), p_sheet: probability that a move ends facing a sheet, rgb_noise grey
+    levels, exposure_s (motion blur), max_depth_m.
+    """
+
+    seed: int = 0
+    n_flights: int = 4
+    duration_s: float = 25.0
+    width: int = 320
+    height: int = 240
+    hfov_deg: float = 90.0
+    fps: float = 30.0
+    imu_per_frame: int = 4
+    n_sheets: int = 3
+    n_clutter: int = 8
+    p_sheet: float = 0.4
+    rgb_noise: float = 1.0
+    exposure_s: float = 0.008
+    max_depth_m: float = 6.0
+    depth_noise: float = 1.0  # scale of the axial noise model (1 = Kinect-like)
+    vicon_noise_m: float = 0.0005
+    version: int = 2  # bump when the generator changes, so cached twins regenerate
+
+
+def tango_room(seed: int, n_sheets: int = 3, n_clutter: int = 8, size=(6.0, 6.0, 3.0)):
+    """Primitives of the lab (walls, floor, ceiling, posters, clutter, white sheets).
+
+    Returns (primitives, sheets) where ``sheets`` are the blank rectangles (class SHEET).
+    One sheet per wall at most, placed on distinct walls chosen by ``seed``.
+    """
+    rng = np.random.default_rng(seed)
+    W, D, H = size
+    # Each wall one large non-repeating poster: a tiled checkerboard would give the odometry
+    # ambiguous matches everywhere, and the only blank areas should be the sheets.
+    wall_tex = [tx.poster(rng, px=256, n_shapes=160, size_m=(W, H)) for _ in range(4)]
+    prims = room(W, D, H, rng, wall_textures=wall_tex)
+    walls = prims[:4]
+    inst = 100
+    for k in range(8):  # posters break up the walls' repetitive textures
+        wall = walls[k % 4]
+        prims.append(wall_panel(wall, rng.uniform(-2.2, 2.2), rng.uniform(-0.6, 0.6),
+                                tuple(rng.uniform(0.5, 1.0, 2)), tx.poster(rng), WALL, inst))
+        inst += 1
+    sheets = []
+    for j, w in enumerate(rng.permutation(4)[:n_sheets]):
+        s = wall_panel(walls[w], rng.uniform(-1.0, 1.0), -0.1, (3.2, 2.8), tx.white_sheet(),
+                       SHEET, 200 + j, offset=0.03)
+        sheets.append(s)
+    prims += clutter_boxes(n_clutter, rng, (0.6, W - 0.6, 0.6, D - 0.6), 300,
+                           size_range=(0.3, 0.9), class_id=CLUTTER)
+    return prims + sheets, sheets
+
+
+def disparity_quantize(depth: np.ndarray, k: float = 2.85e-3) -> np.ndarray:
+    """Depth (m) rounded to the steps of a structured-light camera, whose disparity is
+    quantised so the depth step grows as k z^2 (k = 2.85e-3 / m: 1 cm at 1.9 m, Khoshelham
+    and Oude Elberink, Sensors 2012, for the Kinect). Zeros stay zero."""
+    depth = np.asarray(depth, np.float64)
+    inv = np.where(depth > 0, 1.0 / np.maximum(depth, 1e-6), 0.0)
+    q = np.round(inv / k) * k  # uniform steps in 1/z  ->  dz = k z^2
+    return np.where((depth > 0) & (q > 0), 1.0 / np.maximum(q, 1e-12), 0.0).astype(np.float32)
+
+
+def camera_of(cfg: TwinConfig) -> PinholeCamera:
+    return PinholeCamera.from_fov(cfg.width, cfg.height, cfg.hfov_deg)
+
+
+@dataclass
+class RenderedFlight:
+    """Frames and streams of one flight, in memory (what :func:`write_flight` stores)."""
+
+    frame_t: np.ndarray       # (N,) s
+    rgb: list                 # N x (H, W, 3) uint8
+    depth: list               # N x (H, W) float32 m, already quantised as on disk
+    blank_fraction: np.ndarray  # (N,) share of pixels on a white sheet
+    gt_t: np.ndarray          # (M,) s, M = imu_per_frame * N
+    gt_T_wc: np.ndarray       # (M, 4, 4) camera poses, with VICON noise
+    imu: np.ndarray           # (M, 9)
+    estimate_t: np.ndarray
+    estimate_T: np.ndarray    # (N, 4, 4) odometry, start frame
+    tracked: np.ndarray       # (N,) bool
+
+
+def simulate_flight(cfg: TwinConfig, index: int, progress: bool = False) -> RenderedFlight:
+    """Fly, render and track flight ``index`` of the twin ``cfg`` (deterministic)."""
+    rng = np.random.default_rng([cfg.seed, index, 3])
+    prims, sheets = tango_room(cfg.seed, cfg.n_sheets, cfg.n_clutter)
+    cam = camera_of(cfg)
+    times, pos, yaws = plan_waypoints(rng, (6.0, 6.0, 3.0), sheets, cfg.duration_s,
+                                      p_sheet=cfg.p_sheet)
+    n = int(round(cfg.duration_s * cfg.fps))
+    rate = cfg.fps * cfg.imu_per_frame
+    t0 = 1000.0 + 100.0 * index  # seconds; distinct per flight like separate recordings
+    t_fine = np.arange(n * cfg.imu_per_frame) / rate
+    fl = sample_flight(times, pos, yaws, t_fine)
+    imu = imu_measurements(fl, rng)
+    gt_T = fl.T_wc.copy()
+    gt_T[:, :3, 3] += rng.normal(0, cfg.vicon_noise_m, (len(t_fine), 3))
+    frames = range(0, len(t_fine), cfg.imu_per_frame)
+    if progress:
+        from tqdm.auto import tqdm
+        frames = tqdm(frames, desc=f"render flight {index}")
+    rgbs, depths, blank = [], [], []
+    for k in frames:
+        f = render(prims, cam, se3_inverse(fl.T_wc[k]))
+        rgb = f.rgb
+        # Blur length: image motion during the exposure from the body rate (px).
+        w = np.linalg.norm(np.cross(fl.v[k], fl.T_wc[k][:3, 2])) / 2.0 + 0.0
+        blur = cfg.exposure_s * cam.fx * (w + np.linalg.norm(imu[k, 3:6]))
+        rgb = sensors.motion_blur(rgb, blur, float(rng.uniform(0, 180)))
+        rgb = sensors.add_rgb_noise(rgb, rng, cfg.rgb_noise)
+        d = sensors.add_depth_noise(f.depth, rng, a=0.0012 * cfg.depth_noise,
+                                   b=0.0019 * cfg.depth_noise)
+        d = sensors.add_depth_holes(d, rng)
+        d = disparity_quantize(sensors.limit_range(d, 0.3, cfg.max_depth_m))
+        d = sensors.quantize_depth(d).astype(np.float32) / np.float32(5000.0)
+        rgbs.append(rgb), depths.append(d)
+        blank.append(float(np.isin(f.class_id, BLANK_CLASSES).mean()))
+    frame_t = t0 + t_fine[::cfg.imu_per_frame]
+    vo = RGBDOdometry(cam.K, seed=cfg.seed)
+    import cv2
+    est, infos = vo.run((t, cv2.cvtColor(c, cv2.COLOR_RGB2GRAY), d)
+                        for t, c, d in zip(frame_t, rgbs, depths))
+    est_T = np.tile(np.eye(4), (len(est), 1, 1))
+    est_T[:, :3, 3] = est.xyz
+    from ..geometry import quat_to_rotmat
+    est_T[:, :3, :3] = quat_to_rotmat(est.q)
+    return RenderedFlight(frame_t, rgbs, depths, np.array(blank), t0 + t_fine, gt_T, imu,
+                          est.t, est_T, np.array([i.tracked for i in infos]))
+
+
+def write_flight(out: Path, fl: RenderedFlight, cfg: TwinConfig) -> Path:
+    """Store a flight in the TUM RGB-D layout (plus the twin-only ``blank.txt``)."""
+    out = Path(out)
+    names_rgb, names_d = [], []
+    for t, rgb, d in zip(fl.frame_t, fl.rgb, fl.depth):
+        names_rgb.append(f"rgb/{t:.6f}.png")
+        names_d.append(f"depth/{t:.6f}.png")
+        write_rgb(out / names_rgb[-1], rgb)
+        write_depth(out / names_d[-1], d)
+    write_file_list(out / "rgb.txt", fl.frame_t, names_rgb, "color images (twin of paper 003)")
+    write_file_list(out / "depth.txt", fl.frame_t, names_d, "depth maps, 16-bit, factor 5000")
+    write_trajectory(out / "groundtruth.txt", fl.gt_t, fl.gt_T_wc[:, :3, 3],
+                     rotmat_to_quat(fl.gt_T_wc[:, :3, :3]), "ground truth (VICON-like), camera")
+    write_trajectory(out / "estimate.txt", fl.estimate_t, fl.estimate_T[:, :3, 3],
+                     rotmat_to_quat(fl.estimate_T[:, :3, :3]), "odometry estimate, start frame")
+    write_imu(out / "imu.txt", fl.gt_t, fl.imu)
+    cam = camera_of(cfg)
+    write_intrinsics(out, Intrinsics(cam.fx, cam.fy, cam.cx, cam.cy, cfg.width, cfg.height))
+    lines = ["# twin only: share of pixels on a white sheet, and whether PnP tracked",
+             "# timestamp blank_fraction tracked"]
+    lines += [f"{t:.6f} {b:.5f} {int(k)}" for t, b, k in zip(fl.frame_t, fl.blank_fraction,
+                                                               fl.tracked)]
+    write_text(out / "blank.txt", "\n".join(lines) + "\n")
+    return out
+
+
+def _one(args):
+    cfg, i, out = args
+    write_flight(Path(out) / f"flight_{i:02d}", simulate_flight(cfg, i), cfg)
+    return i
+
+
+def generate_twin(out_dir, cfg: TwinConfig, processes: int = 1, progress: bool = True) -> list:
+    """Write all flights of ``cfg`` into ``out_dir`` (built in a temporary sibling and moved
+    in, so an interrupted run leaves no half twin). Returns the flight folders."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        jobs = [(cfg, i, str(tmp)) for i in range(cfg.n_flights)]
+        if processes > 1:
+            import multiprocessing as mp
+            with mp.get_context("spawn").Pool(processes) as pool:
+                done = pool.imap_unordered(_one, jobs)
+                if progress:
+                    from tqdm.auto import tqdm
+                    done = tqdm(done, total=len(jobs), desc="twin flights")
+                list(done)
+        else:
+            for job in jobs:
+                _one(job)
+        write_json(tmp / "twin_config.json", asdict(cfg))
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return flight_dirs(out_dir)
+
+
+def flight_dirs(root) -> list[Path]:
+    """The sequence folders under ``root`` (``flight_*``), or ``[root]`` if it is one."""
+    root = Path(root)
+    if (root / "rgb.txt").exists():
+        return [root]
+    return sorted(p for p in root.glob("flight_*") if (p / "rgb.txt").exists())
+
+
+def ensure_twin(out_dir, cfg: TwinConfig, processes: int = 2) -> list[Path]:
+    """The cached twin in ``out_dir`` if its ``twin_config.json`` equals ``cfg``, else a new one."""
+    import json
+    p = Path(out_dir) / "twin_config.json"
+    if p.exists():
+        try:
+            same = json.loads(p.read_text()) == asdict(cfg)
+        except ValueError:
+            same = False
+        if same and len(flight_dirs(out_dir)) == cfg.n_flights:
+            return flight_dirs(out_dir)
+    return generate_twin(out_dir, cfg, processes=processes)
