@@ -1,0 +1,150 @@
+"""Per-image arrays for the deep models of paper 003: inputs, IMU, labels, splits.
+
+:func:`load_deep_dataset` reads every sequence of a data folder with the notebook 01
+loaders (:func:`perceptlab.fidelity.tum.load_sequence`, the error-rate labels of
+:func:`perceptlab.fidelity.labels.error_rate_labels`), computes (or reuses) the cached
+flow inputs of :func:`perceptlab.fidelity.flow.sequence_inputs`, and aggregates the IMU
+per image, giving one row per labelled image. :func:`split_by_sequence` splits by flight
+(or by contiguous blocks of time when there are too few flights), never by shuffling
+neighbouring frames apart, because the paper warns its samples are correlated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from perceptlab.fidelity.flow import sequence_inputs
+from perceptlab.fidelity.labels import error_rate_labels
+from perceptlab.fidelity.odometry import run_on_sequence
+from perceptlab.fidelity.tum import associate, load_sequence, read_blank
+from perceptlab.fidelity.twin import flight_dirs
+
+__all__ = ["DeepDataset", "imu_per_image", "load_deep_dataset", "split_by_sequence"]
+
+
+@dataclass
+class DeepDataset:
+    """All labelled images of all sequences, concatenated in time order per sequence.
+
+    seq (N,) int sequence index; names list of sequence folder names; t (N,) s;
+    rate (N,) m/s error-rate label (section 2.2); rate_mean_axes (N,) m/s (the SVR's label);
+    imu (N, F) per-image IMU (F = 9 on the twin); imu_columns; inputs dict of (N, 2, h, w)
+    arrays (``flow_downsample``, ``flow_crop``, ``image_downsample``, ``image_crop``) and
+    ``flow_norm`` (N,); frame (N,) index of the image inside its sequence; rgb_files list;
+    blank (N,) share of pixels on a white sheet (the twin's ``blank.txt``; NaN elsewhere).
+    """
+
+    seq: np.ndarray
+    names: list[str]
+    t: np.ndarray
+    rate: np.ndarray
+    rate_mean_axes: np.ndarray
+    imu: np.ndarray
+    imu_columns: tuple[str, ...]
+    inputs: dict[str, np.ndarray]
+    frame: np.ndarray
+    rgb_files: list[Path]
+    blank: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def imu_per_image(frame_t, imu_t, imu_values) -> np.ndarray:
+    """Mean IMU vector (N, F) of the messages in each frame's interval (t_{i-1}, t_i].
+
+    The first frame takes the messages up to its timestamp; a frame with no message in its
+    interval takes the nearest message.
+    """
+    frame_t, imu_t = np.asarray(frame_t, float), np.asarray(imu_t, float)
+    v = np.asarray(imu_values, float)
+    if len(imu_t) == 0:
+        raise ValueError("the IMU stream is empty")
+    hi = np.searchsorted(imu_t, frame_t, side="right")
+    lo = np.r_[0, hi[:-1]]
+    csum = np.vstack([np.zeros((1, v.shape[1])), np.cumsum(v, axis=0)])
+    n = hi - lo
+    out = (csum[hi] - csum[lo]) / np.maximum(n, 1)[:, None]
+    empty = np.flatnonzero(n == 0)
+    if empty.size:
+        near = np.clip(np.searchsorted(imu_t, frame_t[empty]), 0, len(imu_t) - 1)
+        out[empty] = v[near]
+    return out
+
+
+def load_deep_dataset(data_dir, cache_root, *, size=(64, 48), max_dt: float = 0.02,
+                      progress: bool = False) -> DeepDataset:
+    """One row per labelled image of every sequence under ``data_dir`` (see module doc).
+
+    ``cache_root``/<sequence name> holds each sequence's flow cache. An image is labelled
+    when its timestamp associates (within ``max_dt`` s) with an estimate pose that itself
+    associates with the ground truth. Sequences without an IMU stream get zeros (and a
+    single column) so the recurrent models still run on image inputs.
+    """
+    roots = flight_dirs(data_dir)
+    if not roots:
+        raise FileNotFoundError(f"no sequence (folder with rgb.txt) under {data_dir}")
+    parts = []
+    for s, root in enumerate(roots):
+        sq = load_sequence(root, max_dt=max_dt)
+        if sq.groundtruth is None:
+            raise FileNotFoundError(f"{root}: needs groundtruth.txt for labels")
+        # a real TUM sequence has no estimate: run the notebook 01 odometry on it
+        est = sq.estimate if sq.estimate is not None else run_on_sequence(sq)[0]
+        lab = error_rate_labels(est, sq.groundtruth, max_dt=max_dt)
+        fi, li = associate(sq.frame_t, lab.t, max_dt)
+        if len(fi) < 2:
+            raise ValueError(f"{root}: fewer than 2 images have labels")
+        inp = sequence_inputs(sq.rgb_files, Path(cache_root) / root.name, size=size,
+                              progress=progress)
+        if sq.imu is not None:
+            imu, cols = imu_per_image(sq.frame_t, sq.imu.t, sq.imu.values), sq.imu.columns
+        else:
+            imu, cols = np.zeros((len(sq), 1)), ("none",)
+        bl = read_blank(root)
+        blank = np.full(len(sq), np.nan)
+        if bl is not None:
+            bi, bj = associate(sq.frame_t, bl[0], max_dt)
+            blank[bi] = bl[1][bj]
+        parts.append(dict(seq=np.full(len(fi), s), blank=blank[fi], t=sq.frame_t[fi],
+                          rate=lab.rate[li],
+                          rate_mean_axes=lab.rate_mean_axes[li], imu=imu[fi], frame=fi,
+                          inputs={k: v[fi] for k, v in inp.items()},
+                          rgb=[sq.rgb_files[i] for i in fi], cols=tuple(cols)))
+    if len({p["cols"] for p in parts}) != 1:
+        raise ValueError(f"sequences under {data_dir} have different IMU columns")
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in
+           ("seq", "t", "rate", "rate_mean_axes", "imu", "frame", "blank")}
+    inputs = {k: np.concatenate([p["inputs"][k] for p in parts]) for k in parts[0]["inputs"]}
+    return DeepDataset(cat["seq"], [r.name for r in roots], cat["t"], cat["rate"],
+                       cat["rate_mean_axes"], cat["imu"].astype(np.float32), parts[0]["cols"],
+                       inputs, cat["frame"], [f for p in parts for f in p["rgb"]], cat["blank"])
+
+
+def split_by_sequence(seq, fractions=(0.6, 0.2, 0.2)) -> dict[str, np.ndarray]:
+    """Train / validation / test row indices that never interleave neighbouring frames.
+
+    With at least 3 sequences: the last sequence is the test split, the one before it
+    validation, the rest training (whole flights, as separate recordings). With fewer:
+    every sequence is cut into three contiguous blocks of time in ``fractions``.
+    Returns {"train", "val", "test"} -> sorted (M,) int64 indices.
+    """
+    seq = np.asarray(seq)
+    ids = np.unique(seq)
+    rows = np.arange(len(seq))
+    if len(ids) >= 3:
+        return {"train": rows[np.isin(seq, ids[:-2])], "val": rows[seq == ids[-2]],
+                "test": rows[seq == ids[-1]]}
+    f = np.asarray(fractions, float)
+    if f.shape != (3,) or np.any(f <= 0):
+        raise ValueError(f"parameter 'fractions' must be 3 positive numbers, got {fractions}")
+    edges = np.cumsum(f / f.sum())[:2]
+    out: dict[str, list] = {"train": [], "val": [], "test": []}
+    for s in ids:
+        r = rows[seq == s]
+        a, b = (np.round(edges * len(r))).astype(int)
+        out["train"].append(r[:a]), out["val"].append(r[a:b]), out["test"].append(r[b:])
+    return {k: np.concatenate(v).astype(np.int64) for k, v in out.items()}

@@ -1,0 +1,113 @@
+"""The SqueezeNet experiment of paper 003 (section 3.4) on a :class:`DeepDataset`.
+
+:func:`classifier_inputs` applies the paper's preprocessing options (flow or raw image
+pair; downsampled or centre-cropped to 64x48; optional mean subtraction and
+normalisation with training statistics). :func:`run_squeezenet` chooses the K
+equal-frequency levels on the training split, trains the classifier with the paper's
+schedule (and, optionally, dropout, weight decay, flow augmentation, manoeuvre-aware
+batches), and scores it on every split.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from perceptlab.fidelity.classes import EqualFrequencyBins
+from perceptlab.fidelity.deep_data import manoeuvre_labels
+from perceptlab.fidelity.deep_dataset import DeepDataset
+from perceptlab.fidelity.deep_eval import classifier_scores
+from perceptlab.fidelity.flow import REDUCTIONS, SOURCES, InputNormalizer
+from perceptlab.fidelity.squeezenet import (
+    OdometryErrorSqueezeNet,
+    TrainConfig,
+    predict_logits,
+    train_classifier,
+)
+from perceptlab.notebook import check_choice
+
+__all__ = ["SqueezeNetResult", "classifier_inputs", "run_squeezenet", "run_key",
+           "BATCHING"]
+
+BATCHING = ("random", "manoeuvre")
+
+
+def run_key(**settings) -> str:
+    """Short hash of a run's settings, for a checkpoint folder that only resumes the same run."""
+    blob = json.dumps(settings, sort_keys=True, default=str).encode()
+    return hashlib.sha1(blob).hexdigest()[:10]
+
+
+def classifier_inputs(ds: DeepDataset, splits: dict, source: str = "flow",
+                      reduction: str = "downsample", normalize: bool = True):
+    """{split: (M, 2, 48, 64) float32} for ``source`` in ("flow", "image") and
+    ``reduction`` in ("downsample", "crop"); normalised with training statistics when
+    ``normalize`` (section 2.2)."""
+    check_choice("source", source, SOURCES)
+    check_choice("reduction", reduction, REDUCTIONS)
+    x = ds.inputs[f"{source}_{reduction}"]
+    if normalize:
+        x = InputNormalizer().fit(x[splits["train"]]).transform(x)
+    return {s: x[idx] for s, idx in splits.items()}
+
+
+@dataclass
+class SqueezeNetResult:
+    """model (trained), bins, history, logits {split: (M, K)}, scores {split: dict},
+    nominal_accuracy (validation accuracy of always predicting the most common training
+    class), manoeuvre counts when manoeuvre batching was used."""
+
+    model: OdometryErrorSqueezeNet
+    bins: EqualFrequencyBins
+    history: list
+    logits: dict
+    scores: dict
+    nominal_accuracy: float
+    resumed_from: int | None = None
+
+
+def run_squeezenet(ds: DeepDataset, splits: dict, *, n_bins: int = 16, source: str = "flow",
+                   reduction: str = "downsample", normalize: bool = True,
+                   config: TrainConfig | None = None, dropout: float = 0.0,
+                   batching: str = "random", checkpoint_root=None, seed: int = 0,
+                   device: str = "cpu", progress: bool = True) -> SqueezeNetResult:
+    """Train and score the SqueezeNet classifier (section 3.4); see the module docstring.
+
+    ``checkpoint_root``: checkpoints go to ``checkpoint_root/squeezenet_<settings hash>``,
+    so an interrupted run with the same settings resumes and any other run starts afresh.
+    """
+    config = config or TrainConfig()
+    check_choice("batching", batching, BATCHING)
+    bins = EqualFrequencyBins(n_bins).fit(ds.rate[splits["train"]])
+    x = classifier_inputs(ds, splits, source, reduction, normalize)
+    c = {s: bins.transform(ds.rate[idx]) for s, idx in splits.items()}
+    groups = None
+    if batching == "manoeuvre":
+        if ds.imu.shape[1] < 6:
+            raise ValueError("parameter 'batching'='manoeuvre' needs gyroscope and "
+                             "accelerometer columns in the IMU stream")
+        tr = splits["train"]
+        groups = manoeuvre_labels(ds.imu[tr, 3:6], ds.imu[tr, 0:3])
+    ckpt = None
+    if checkpoint_root is not None:
+        key = run_key(n_bins=n_bins, source=source, reduction=reduction, normalize=normalize,
+                      config=asdict(config), dropout=dropout, batching=batching, seed=seed,
+                      n_train=len(splits["train"]))
+        ckpt = Path(checkpoint_root) / f"squeezenet_{key}"
+    torch.manual_seed(seed)  # the initial weights, too, follow the seed
+    model = OdometryErrorSqueezeNet(n_bins=n_bins, in_channels=2, dropout=dropout)
+    config.is_flow = source == "flow"
+    res = train_classifier(model, x["train"], c["train"], x["val"], c["val"], config=config,
+                           groups=groups, checkpoint_dir=ckpt, seed=seed, device=device,
+                           progress=progress)
+    logits = {s: predict_logits(res.model, x[s], device) for s in splits}
+    scores = {s: classifier_scores(bins, logits[s], ds.rate[idx]) for s, idx in splits.items()}
+    common = int(np.bincount(c["train"], minlength=n_bins).argmax())
+    nominal = float(np.mean(c["val"] == common))
+    return SqueezeNetResult(res.model, bins, res.history, logits, scores, nominal,
+                            res.resumed_from)
