@@ -153,8 +153,10 @@ def scene_accuracies(model: nn.Module, scenes, actions: Sequence[str],
         tracks = tracks[keep]
         y += [actions.index(c.actions[i]) for i in keep]
         per += list(predict_proba(model, person_samples(tracks), device=device).argmax(1))
-        hol += [int(predict_proba(model, scene_sample(tracks), device=device).argmax(1)[0])] * len(keep)
+        scene_label = int(predict_proba(model, scene_sample(tracks), device=device).argmax(1)[0])
+        hol += [scene_label] * len(keep)
     if not y:
         raise ValueError("no labelled pedestrians in the scene clips")
-    return {"per_pedestrian": accuracy(y, per), "holistic": accuracy(y, hol), "n_pedestrians": len(y),
-            "y": np.asarray(y), "per_pedestrian_pred": np.asarray(per), "holistic_pred": np.asarray(hol)}
+    return {"per_pedestrian": accuracy(y, per), "holistic": accuracy(y, hol),
+            "n_pedestrians": len(y), "y": np.asarray(y), "per_pedestrian_pred": np.asarray(per),
+            "holistic_pred": np.asarray(hol)}

@@ -9,7 +9,8 @@ image width, principal point = image centre, no distortion.
 Missing keypoints (the rule): a face point is used when its confidence is at least
 ``min_confidence``. With three or more points PnP runs on those; with fewer there is no
 estimate (None), because two points do not fix a rotation. A solution that puts the head
-behind the camera, or points that nearly coincide (SQPNP refuses them), give None too. Nothing is tuned to a particular image.
+behind the camera, or points that nearly coincide (SQPNP refuses them), give None too.
+Nothing is tuned to a particular image.
 
 Face frame of the generic model: x forward (out of the face), y to the person's left,
 z up, origin at the head centre, metres (rounded adult averages: eyes 6.4 cm apart, ears

@@ -1,0 +1,40 @@
+"""OpenPose-18 graph and the spatial-configuration partitioning (paper 002, 4.3, Fig. 4.9)."""
+
+import numpy as np
+import pytest
+import scipy.sparse.csgraph as csgraph
+
+from perceptlab.pedestrians.graph import CENTER, EDGES, adjacency, hop_distance, spatial_partitions
+
+
+def test_graph_is_a_tree_over_18_joints_centred_on_the_neck():
+    A = adjacency()
+    assert A.shape == (18, 18) and np.allclose(A, A.T) and A.sum() == 2 * 17
+    assert CENTER == 1
+    peer = csgraph.shortest_path(A, unweighted=True, indices=CENTER)  # scipy as the peer
+    np.testing.assert_array_equal(hop_distance(A, CENTER), peer)
+
+
+def test_partitions_sort_neighbours_by_distance_to_the_centre():
+    P = spatial_partitions()
+    assert P.shape == (3, 18, 18)
+    np.testing.assert_allclose(P.sum(axis=(0, 1)), 1.0)  # every root averages its neighbourhood
+    # right elbow (3): itself (root), right shoulder (2) nearer the neck, right wrist (4) farther
+    assert np.flatnonzero(P[0, :, 3]).tolist() == [3]
+    assert np.flatnonzero(P[1, :, 3]).tolist() == [2]
+    assert np.flatnonzero(P[2, :, 3]).tolist() == [4]
+    np.testing.assert_allclose(P[:, [2, 3, 4], 3].sum(), 1.0)
+    assert np.allclose(P[1, :, 3][[2]], 1 / 3)
+    # the neck has no centripetal neighbour; everything around it is centrifugal
+    assert P[1, :, CENTER].sum() == 0
+    assert sorted(np.flatnonzero(P[2, :, CENTER])) == [0, 2, 5, 8, 11]
+    # a leaf (left ear, 17) only looks inwards
+    assert P[2, :, 17].sum() == 0 and np.flatnonzero(P[1, :, 17]).tolist() == [15]
+    assert np.allclose(np.diagonal(P[0]), [1 / (1 + adjacency()[w].sum()) for w in range(18)])
+
+
+def test_bad_edges_are_rejected():
+    with pytest.raises(ValueError, match="edge"):
+        adjacency(((0, 0),))
+    with pytest.raises(ValueError, match="not connected"):
+        spatial_partitions(EDGES[:-1])
