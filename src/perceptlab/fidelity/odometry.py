@@ -22,6 +22,15 @@ from ..notebook import check_choice, check_range
 from .tum import Trajectory
 
 
+def _rigid(T: np.ndarray) -> np.ndarray:
+    """T with its rotation block projected back onto SO(3) (nearest rotation, by SVD):
+    long chains of products drift off it, and the closed-form inverse assumes R^T R = I."""
+    U, _, Vt = np.linalg.svd(T[:3, :3])
+    out = T.copy()
+    out[:3, :3] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    return out
+
+
 @dataclass
 class TrackInfo:
     """What happened at one frame: keypoints, ratio-test matches, PnP inliers, and whether
@@ -154,9 +163,9 @@ class RGBDOdometry:
             dt_kf = 1 / 30 if t is None or kf["t"] is None else max(t - kf["t"], 1e-3)
             T_ck, info.n_matches, info.n_inliers = self._pnp(
                 kf, kp, des, self.max_flow * gray.shape[1] * dt_kf)
-            T = None if T_ck is None else kf["T_0k"] @ se3_inverse(T_ck)
+            T = None if T_ck is None else _rigid(kf["T_0k"] @ se3_inverse(T_ck))
             if T is not None:
-                step = se3_inverse(st["T_0c"]) @ T
+                step = _rigid(se3_inverse(st["T_0c"]) @ T)
                 if (np.linalg.norm(step[:3, 3]) > self.max_speed * dt
                         or rotation_angle_deg(step[:3, :3]) > self.max_turn_rate_deg * dt):
                     T = None  # implausible jump: a degenerate fit on a few clustered points
@@ -167,7 +176,7 @@ class RGBDOdometry:
                     kf["n_ref"] = info.n_inliers  # the keyframe's reference count
                 new_kf = info.n_inliers < self.keyframe_ratio * kf["n_ref"]
             else:
-                T = st["T_0c"] @ self._fallback_step(gyro)
+                T = _rigid(st["T_0c"] @ self._fallback_step(gyro))
                 new_kf = True
             st["T_0c"] = T
         if new_kf:

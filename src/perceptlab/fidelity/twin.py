@@ -65,7 +65,7 @@ class TwinConfig:
     max_depth_m: float = 6.0
     depth_noise: float = 1.0  # scale of the axial noise model (1 = Kinect-like)
     vicon_noise_m: float = 0.0005
-    version: int = 2  # bump when the generator changes, so cached twins regenerate
+    version: int = 3  # bump when the generator changes, so cached twins regenerate
 
 
 def tango_room(seed: int, n_sheets: int = 3, n_clutter: int = 8, size=(6.0, 6.0, 3.0)):
