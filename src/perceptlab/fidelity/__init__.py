@@ -5,7 +5,8 @@ classical features and regressors of the baseline (notebook 01).
 Public names:
 
 - twin (:mod:`.twin`, :mod:`.flights`): ``TwinConfig``, ``tango_room``, ``simulate_flight``,
-  ``write_flight``, ``generate_twin``, ``ensure_twin``, ``flight_dirs``, ``plan_waypoints``,
+  ``write_flight``, ``generate_twin``, ``ensure_twin``, ``flight_dirs``, ``full_config``,
+  ``plan_waypoints``,
   ``sample_flight``, ``imu_measurements``, ``Flight``.
 - TUM RGB-D layout (:mod:`.tum`): ``Trajectory``, ``read_trajectory``, ``write_trajectory``,
   ``read_file_list``, ``write_file_list``, ``ImuData``, ``read_imu``, ``write_imu``,
@@ -15,6 +16,11 @@ Public names:
   ``ErrorRateLabels``, ``finite_difference``.
 - odometry (:mod:`.odometry`): ``RGBDOdometry``, ``TrackInfo``, ``run_on_sequence``.
 - stubs (:mod:`.stubs`): ``write_stubs``, ``stub_config``.
+- baseline (imported from their modules): :mod:`.features` (``image_features``,
+  ``lbp_histogram``, ``brisk_keypoints``, ``harris_corners``, ``blank_fraction_from_image``),
+  :mod:`.regressors` (``REGRESSORS``, ``make_regressor``, ``compare_regressors``,
+  ``score_predictions``, ``contiguous_splits``), :mod:`.pipeline` (``prepare_flight``,
+  ``flight_features``, ``blank_view_ratio``), :mod:`.plots`, :mod:`.bench`.
 """
 
 from .flights import Flight, imu_measurements, plan_waypoints, sample_flight
@@ -56,6 +62,6 @@ __all__ = [
     "ImuData", "Intrinsics", "Sequence", "Trajectory", "TumFormatError", "associate",
     "load_sequence", "read_blank", "read_file_list", "read_imu", "read_intrinsics",
     "read_trajectory", "write_file_list", "write_imu", "write_intrinsics", "write_trajectory",
-    "TwinConfig", "ensure_twin", "flight_dirs", "generate_twin", "simulate_flight",
+    "TwinConfig", "ensure_twin", "flight_dirs", "full_config", "generate_twin", "simulate_flight",
     "tango_room", "write_flight",
 ]

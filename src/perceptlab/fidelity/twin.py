@@ -255,3 +255,10 @@ def ensure_twin(out_dir, cfg: TwinConfig, processes: int = 2) -> list[Path]:
         if same and len(flight_dirs(out_dir)) == cfg.n_flights:
             return flight_dirs(out_dir)
     return generate_twin(out_dir, cfg, processes=processes)
+
+
+def full_config(seed: int = 0) -> TwinConfig:
+    """The replication-scale twin of profile ``full`` (4 flights x 30 s at 320x240, 30 Hz:
+    3,600 images and 14,400 IMU/VICON samples; the paper had 15,998 images, cut here so
+    that generation and notebook 01 fit in about 6 minutes on 2 cores)."""
+    return TwinConfig(seed=seed, n_flights=4, duration_s=30.0)

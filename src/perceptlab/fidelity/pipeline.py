@@ -1,0 +1,91 @@
+"""Notebook 01's steps on loaded sequences: estimate, labels, blank share, features, ratio.
+
+Each flight becomes a :class:`FlightData` with one row per labelled image (section 2.2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .features import blank_fraction_from_image, image_features
+from .labels import ErrorRateLabels, error_rate_labels
+from .odometry import run_on_sequence
+from .tum import Sequence, Trajectory, associate, read_blank
+
+
+@dataclass
+class FlightData:
+    """One sequence ready for the baseline: ``frame`` (N,) image index of each label row,
+    ``blank`` (N,) share of blank pixels (the twin's sheet mask, else the image proxy),
+    ``blank_source`` ("sheet mask" | "image proxy"), and the odometry ``estimate`` used."""
+
+    name: str
+    seq: Sequence
+    estimate: Trajectory
+    labels: ErrorRateLabels
+    frame: np.ndarray
+    blank: np.ndarray
+    blank_source: str
+    ran_odometry: bool
+
+
+def prepare_flight(seq: Sequence, run_odometry: bool | None = None, max_dt: float = 0.02,
+                   progress: bool = False) -> FlightData:
+    """Estimate (stored ``estimate.txt``, or our odometry when absent or asked for), labels,
+    and the blank share of each labelled frame."""
+    if seq.groundtruth is None:
+        raise FileNotFoundError(f"{seq.root}: no groundtruth.txt, cannot label the sequence")
+    ran = run_odometry if run_odometry is not None else seq.estimate is None
+    est = run_on_sequence(seq, progress=progress)[0] if ran else seq.estimate
+    lab = error_rate_labels(est, seq.groundtruth, max_dt=max_dt)
+    i_lab, i_frame = associate(lab.t, seq.frame_t, 1e-3)
+    if len(i_lab) != len(lab):
+        raise ValueError(f"{seq.root}: {len(lab) - len(i_lab)} estimate timestamps match no "
+                         "image in rgb.txt")
+    frame = i_frame[np.argsort(i_lab)]
+    mask = read_blank(seq.root)
+    if mask is not None:
+        ib, jf = associate(seq.frame_t[frame], mask[0], 1e-3)
+        blank = np.full(len(frame), np.nan)
+        blank[ib] = mask[1][jf]
+        source = "sheet mask"
+    else:
+        blank = np.array([blank_fraction_from_image(seq.rgb(i)) for i in frame])
+        source = "image proxy"
+    return FlightData(seq.root.name, seq, est, lab, frame, blank, source, bool(ran))
+
+
+def flight_features(fd: FlightData, progress: bool = False) -> np.ndarray:
+    """(N, 99) :func:`~perceptlab.fidelity.features.image_features` of the labelled frames."""
+    it = fd.frame
+    if progress:
+        from tqdm.auto import tqdm
+        it = tqdm(fd.frame, desc=f"features {fd.name}")
+    return np.array([image_features(fd.seq.rgb(i)) for i in it])
+
+
+def blank_view_ratio(rate, blank, blank_min: float = 0.5, textured_max: float = 0.1) -> dict:
+    """Mean |error rate| on mostly blank views (blank share >= ``blank_min``) over that on
+    textured views (<= ``textured_max``). The magnitude is used because the finite
+    difference of the aligned error is signed (it falls as well as rises). NaN when a
+    group is empty."""
+    rate, blank = np.abs(np.asarray(rate, float)), np.asarray(blank, float)
+    b, t = blank >= blank_min, blank <= textured_max
+    mb = float(rate[b].mean()) if b.any() else float("nan")
+    mt = float(rate[t].mean()) if t.any() else float("nan")
+    return {"ratio": mb / mt if t.any() and b.any() and mt > 0 else float("nan"),
+            "blank_mean": mb, "textured_mean": mt, "n_blank": int(b.sum()),
+            "n_textured": int(t.sum())}
+
+
+def binned_by_blank(rate, blank, edges=(0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0001)):
+    """Mean |error rate| (and count) per bin of blank share, for the blank-view figure."""
+    rate, blank = np.abs(np.asarray(rate, float)), np.asarray(blank, float)
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (blank >= lo) & (blank < hi)
+        out.append((lo, min(hi, 1.0), float(rate[m].mean()) if m.any() else float("nan"),
+                    int(m.sum())))
+    return out
