@@ -66,7 +66,7 @@ def flight_features(fd: FlightData, progress: bool = False) -> np.ndarray:
     return np.array([image_features(fd.seq.rgb(i)) for i in it])
 
 
-def blank_view_ratio(rate, blank, blank_min: float = 0.5, textured_max: float = 0.1) -> dict:
+def blank_view_ratio(rate, blank, blank_min: float = 0.5, textured_max: float = 0.3) -> dict:
     """Mean |error rate| on mostly blank views (blank share >= ``blank_min``) over that on
     textured views (<= ``textured_max``). The magnitude is used because the finite
     difference of the aligned error is signed (it falls as well as rises). NaN when a

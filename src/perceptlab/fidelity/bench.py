@@ -1,0 +1,49 @@
+"""``make bench`` for paper 003: twin rendering, odometry and feature extraction speed.
+
+At 320x240 (the full twin's size), single process: rendering frames/s of the Tango room
+(render + sensor models), odometry frames/s on rendered frames, and LBP + BRISK + Harris
+(:func:`~perceptlab.fidelity.features.image_features`) images/s. Medians over repeats.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+
+from ..geometry import se3_inverse
+from ..sim import render
+from .features import image_features
+from .flights import plan_waypoints, sample_flight
+from .odometry import RGBDOdometry
+from .twin import TwinConfig, camera_of, tango_room
+
+
+def _rate(fn, items) -> float:
+    times = []
+    for it in items:
+        t0 = time.perf_counter()
+        fn(it)
+        times.append(time.perf_counter() - t0)
+    return float(1.0 / np.median(times))
+
+
+def run(quick: bool = False) -> dict:
+    n = 10 if quick else 60
+    cfg = TwinConfig()
+    cam = camera_of(cfg)
+    prims, sheets = tango_room(0, cfg.n_sheets, cfg.n_clutter)
+    rng = np.random.default_rng(0)
+    wp = plan_waypoints(rng, (6.0, 6.0, 3.0), sheets, 10.0)
+    fl = sample_flight(*wp, np.arange(n) / cfg.fps)
+    frames = []
+    render_fps = _rate(lambda T: frames.append(render(prims, cam, se3_inverse(T))), fl.T_wc)
+    grays = [cv2.cvtColor(f.rgb, cv2.COLOR_RGB2GRAY) for f in frames]
+    vo = RGBDOdometry(cam.K)
+    vo_fps = _rate(lambda i: vo.track(grays[i], frames[i].depth, float(i) / cfg.fps),
+                   range(len(frames)))
+    feat_ips = _rate(lambda f: image_features(f.rgb), frames)
+    return {"render_320x240_fps": round(render_fps, 1), "odometry_320x240_fps": round(vo_fps, 1),
+            "features_lbp_brisk_harris_320x240_images_per_s": round(feat_ips, 1),
+            "frames": len(frames), "primitives": len(prims)}
