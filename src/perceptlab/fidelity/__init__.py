@@ -49,6 +49,7 @@ from .twin import (
                   TwinConfig,
                   ensure_twin,
                   flight_dirs,
+                  full_config,
                   generate_twin,
                   simulate_flight,
                   tango_room,

@@ -349,6 +349,8 @@ def associate(t_a, t_b, max_dt: float):
     dt = np.abs(t_b[k] - t_a)
     ia = np.flatnonzero(dt <= max_dt)
     ib, d = k[ia], dt[ia]
+    if len(ia) == 0:
+        return ia, ib
     order = np.lexsort((d, ib))  # by b, then by distance: first of each b is its closest a
     first = np.r_[True, ib[order][1:] != ib[order][:-1]]
     keep = np.sort(order[first])
