@@ -54,7 +54,11 @@ def test_missing_keypoint_rule():
     R, t = _FRONTAL @ _rz(np.radians(-20)), np.array([0.0, 0.0, 3.0])
     four = estimate_head_pose(_face(R, t, K, drop=("left_ear",)), K)
     assert four["points_used"] == 4 and direction_error_deg(four["forward_cam"], R[:, 0]) < 1e-2
-    assert estimate_head_pose(_face(R, t, K, drop=("left_ear", "right_ear", "nose")), K) is None
+    three = _face(R, t, K, drop=("left_ear", "left_eye"))
+    assert estimate_head_pose(three, K) is None  # a profile's three points: no estimate
+    assert estimate_head_pose(three, K, min_points=3)["points_used"] == 3
+    assert estimate_head_pose(_face(R, t, K, drop=("left_ear", "right_ear", "nose")), K,
+                              min_points=2) is None  # never from two points
     low = _face(R, t, K)
     low[[0, 14, 16], 2] = 0.05  # below min_confidence -> not used
     assert estimate_head_pose(low, K) is None

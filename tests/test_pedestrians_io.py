@@ -116,3 +116,19 @@ def test_dataset_round_trip_and_bad_index(tmp_path):
         load_dataset(tmp_path)
     with pytest.raises(FileNotFoundError, match="dataset.json"):
         load_dataset(tmp_path / "nowhere")
+
+
+def test_twin_source_generates_once_and_regenerates_on_a_new_config(tmp_path):
+    from perceptlab.pedestrians.data import TwinSource
+
+    cfg = {"seed": 0, "per_action": {"train": 1}, "n_scenes": 1, "people": [2, 2],
+           "n_frames": 3}
+    src = TwinSource(tmp_path / "twin", cfg, progress=False)
+    assert not src.is_current()
+    _, clips = src.load()
+    assert src.is_current() and len(clips) == 7 and clips[-1].keypoints.shape == (3, 2, 18, 3)
+    stamp = (tmp_path / "twin" / "dataset.json").stat().st_mtime_ns
+    src.load()  # cached: not rewritten
+    assert (tmp_path / "twin" / "dataset.json").stat().st_mtime_ns == stamp
+    _, again = TwinSource(tmp_path / "twin", {**cfg, "seed": 1}, progress=False).load()
+    assert not np.allclose(again[0].keypoints, clips[0].keypoints)

@@ -122,7 +122,7 @@ def generate_twin(config: dict, progress: bool = False) -> list[tuple[str, str, 
     for i, (split, acts) in enumerate(tqdm(jobs, desc="twin clips", disable=not progress)):
         spread = 0.0 if len(acts) == 1 else 2.5
         cap = simulate([str(a) for a in acts], rng, config["n_frames"], spread=spread,
-                       distance=(4.0, 12.0) if len(acts) == 1 else (5.0, 10.0), noise=noise)
+                       distance=(4.0, 12.0) if len(acts) == 1 else (3.0, 8.0), noise=noise)
         items.append((f"c{i:04d}", split, cap))
     return items
 

@@ -7,8 +7,10 @@ matrix is built from the image size as the thesis (after Mallick) does: focal le
 image width, principal point = image centre, no distortion.
 
 Missing keypoints (the rule): a face point is used when its confidence is at least
-``min_confidence``. With three or more points PnP runs on those; with fewer there is no
-estimate (None), because two points do not fix a rotation. A solution that puts the head
+``min_confidence`` (0.1). With at least ``min_points`` (4) points PnP runs on those; with
+fewer there is no estimate (None): two points do not fix a rotation, and three (a profile:
+nose, one eye, one ear) admit up to four poses, so SQPNP's pick is often the wrong one
+(notebook 07 shows the error by number of points). A solution that puts the head
 behind the camera, or points that nearly coincide (SQPNP refuses them), give None too.
 Nothing is tuned to a particular image.
 
@@ -49,7 +51,7 @@ def _euler_zyx(R: np.ndarray) -> tuple[float, float, float]:
 
 
 def estimate_head_pose(kp: np.ndarray, K: np.ndarray, min_confidence: float = 0.1,
-                       model=GENERIC_FACE_3D) -> dict | None:
+                       min_points: int = 4, model=GENERIC_FACE_3D) -> dict | None:
     """Head pose of one person from OpenPose-18 keypoints (18, 3) and intrinsics K (3, 3).
 
     Returns None (see the module's missing-keypoint rule) or a dict: ``forward_cam`` (3,)
@@ -60,7 +62,7 @@ def estimate_head_pose(kp: np.ndarray, K: np.ndarray, min_confidence: float = 0.
     """
     kp = np.asarray(kp, float)
     names = [n for n, i in FACE_KEYPOINTS.items() if kp[i, 2] >= min_confidence]
-    if len(names) < 3:
+    if len(names) < max(min_points, 3):
         return None
     obj = np.array([model[n] for n in names], np.float64)
     img = np.array([kp[FACE_KEYPOINTS[n], :2] for n in names], np.float64)
@@ -97,7 +99,8 @@ def yaw_in_camera_deg(forward_cam: np.ndarray) -> np.ndarray:
     return np.degrees(np.arctan2(f[..., 0], -f[..., 2]))
 
 
-def evaluate_head_pose(clips, K=None, min_confidence: float = 0.1, stride: int = 2) -> dict:
+def evaluate_head_pose(clips, K=None, min_confidence: float = 0.1, min_points: int = 4,
+                       stride: int = 2) -> dict:
     """Estimate every ``stride``-th frame's head poses in clips with truth; compare with the
     twin's true facing direction. -> dict of per-estimate errors and coverage."""
     err3d, erryaw, npts, n_total = [], [], [], 0
@@ -109,7 +112,7 @@ def evaluate_head_pose(clips, K=None, min_confidence: float = 0.1, stride: int =
         for t in range(0, c.keypoints.shape[0], stride):
             for p in range(c.keypoints.shape[1]):
                 n_total += 1
-                est = estimate_head_pose(c.keypoints[t, p], Kc, min_confidence)
+                est = estimate_head_pose(c.keypoints[t, p], Kc, min_confidence, min_points)
                 if est is None:
                     continue
                 err3d.append(float(direction_error_deg(est["forward_cam"], true[t, p])))

@@ -21,6 +21,11 @@ from perceptlab.sim.body import BodyPose, BodyShape
 
 ACTIONS = ("standing", "sitting", "walking", "jogging", "running", "skateboarding")
 
+# perceptlab.sim.body turns a positive shoulder/hip abduction towards the midline (across the
+# body), so outward abduction is passed as a negative angle here.
+_OUT = -1.0
+_ARMS_HANG = (_OUT * 0.1, _OUT * 0.1)
+
 # (cadence Hz, speed in body heights per s, hip amp, knee amp, arm amp, elbow bend, lean, bounce m)
 _GAITS = {
     "walking": (0.9, 0.75, 0.38, 1.0, 0.30, 0.25, 0.04, 0.0),
@@ -74,7 +79,7 @@ def _gait_pose(style: ActionStyle, t: float, heading: float, start) -> BodyPose:
     pos = (start[0] + dist * np.cos(heading), start[1] + dist * np.sin(heading))
     hy, hp = _head(style, t)
     return BodyPose(position=pos, yaw=heading, torso_pitch=lean * a, head_yaw=hy, head_pitch=hp,
-                    hip_flex=hips, knee_flex=knees, shoulder_flex=arms,
+                    hip_flex=hips, knee_flex=knees, shoulder_flex=arms, shoulder_abd=_ARMS_HANG,
                     elbow_flex=(elbow, elbow), ground_z=bounce * abs(np.sin(2 * phi)),
                     torso_yaw=0.08 * a * np.sin(phi))
 
@@ -97,7 +102,7 @@ def _skate_pose(style: ActionStyle, t: float, heading: float, start) -> BodyPose
     hy, hp = _head(style, t)
     return BodyPose(position=pos, yaw=yaw, torso_yaw=-0.6 * (1.0 - s), torso_pitch=0.1 + 0.15 * s,
                     head_yaw=hy + 0.5 * (1.0 - s), head_pitch=hp, hip_flex=hips, knee_flex=knees,
-                    shoulder_flex=(0.1 * s, -0.2 * s), shoulder_abd=(0.35, 0.35),
+                    shoulder_flex=(0.1 * s, -0.2 * s), shoulder_abd=(_OUT * 0.35, _OUT * 0.35),
                     elbow_flex=(0.3, 0.3), ground_z=0.1)
 
 
@@ -117,15 +122,17 @@ def action_pose(style: ActionStyle, t: float, heading: float = 0.0, start=(0.0, 
     if act == "standing":
         shift = 0.08 * style.amplitude * np.sin(2 * np.pi * 0.12 * t + style.phase)
         return BodyPose(position=tuple(start), yaw=heading, torso_pitch=sway, head_yaw=hy,
-                        head_pitch=hp, hip_abd=(0.05 + shift, 0.05 - shift),
+                        head_pitch=hp, hip_abd=(_OUT * (0.05 + shift), _OUT * (0.05 - shift)),
                         knee_flex=(0.05 + max(shift, 0), 0.05 + max(-shift, 0)),
-                        shoulder_flex=(0.05, 0.05), elbow_flex=(0.15, 0.15))
+                        shoulder_flex=(0.05, 0.05), shoulder_abd=_ARMS_HANG,
+                        elbow_flex=(0.15, 0.15))
     if act == "sitting":
         seat = 0.26 * style.shape.height * (0.95 + 0.1 * style.amplitude)
         fidget = 0.1 * np.sin(2 * np.pi * 0.2 * t + style.phase)
         return BodyPose(position=tuple(start), yaw=heading, torso_pitch=-0.1 + sway,
                         head_yaw=hy, head_pitch=hp, hip_flex=(1.45 + fidget, 1.45 - fidget),
-                        knee_flex=(1.5, 1.5), shoulder_flex=(0.5, 0.5), elbow_flex=(0.9, 0.9),
+                        knee_flex=(1.5, 1.5), shoulder_flex=(0.5, 0.5), shoulder_abd=_ARMS_HANG,
+                        elbow_flex=(0.9, 0.9),
                         pelvis_height=seat)
     raise ValueError(f"action must be one of {ACTIONS}, got {act!r}")
 

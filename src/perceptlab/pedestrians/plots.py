@@ -14,7 +14,8 @@ _SUBSET_COLORS = ("tab:green", "tab:blue", "tab:red")
 
 def template_skeleton() -> np.ndarray:
     """A standing OpenPose-18 skeleton seen from the front, (18, 2), y down, metres."""
-    pose = BodyPose(shoulder_abd=(0.5, 0.5), elbow_flex=(0.4, 0.4), hip_abd=(0.12, 0.12))
+    # negative abduction = outwards in perceptlab.sim.body (see motion.py)
+    pose = BodyPose(shoulder_abd=(-0.5, -0.5), elbow_flex=(0.4, 0.4), hip_abd=(-0.12, -0.12))
     kp = keypoints(body_joints(BodyShape(), pose), OPENPOSE18)
     return np.stack([kp[:, 1], -kp[:, 2]], 1)
 
@@ -48,6 +49,7 @@ def plot_partitions(roots=(3, 12)):
     for k in range(3):
         ax.plot([], [], "o", color=_SUBSET_COLORS[k], label=SUBSETS[k])
     ax.set_aspect("equal")
+    ax.invert_yaxis()  # image-like: y down
     ax.axis("off")
     ax.legend(loc="lower center", fontsize=8, ncol=2, bbox_to_anchor=(0.5, -0.2))
     ax.set_title("spatial configuration\n(roots: r_elb, l_knee)", fontsize=9)
@@ -137,9 +139,20 @@ def plot_annotated_frame(people: np.ndarray, records: list[dict], image_size, he
             seg = gaze_segment(head_poses[i], K)
             ax.annotate("", xy=seg[1], xytext=seg[0],
                         arrowprops={"arrowstyle": "->", "color": "yellow", "lw": 1.8})
-    ax.set_xlim(0, w)
-    ax.set_ylim(h, 0)
+    seen = people[..., 2] > 0 if len(people) else np.zeros((0, 18), bool)
+    if seen.any():  # zoom on the people, keeping the image's aspect ratio
+        pts = people[seen][:, :2]
+        lo, hi = pts.min(0), pts.max(0)
+        half = max((hi - lo).max() * 0.65, 40.0)
+        mid = (lo + hi) / 2
+        ax.set_xlim(mid[0] - half * w / h, mid[0] + half * w / h)
+        ax.set_ylim(mid[1] + half, mid[1] - half)
+    else:
+        ax.set_xlim(0, w)
+        ax.set_ylim(h, 0)
     ax.set_aspect("equal")
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("v (px)")
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
     return fig
