@@ -19,6 +19,7 @@ import numpy as np
 from perceptlab.fidelity.flow import sequence_inputs
 from perceptlab.fidelity.labels import error_rate_labels
 from perceptlab.fidelity.odometry import run_on_sequence
+from perceptlab.fidelity.regressors import contiguous_splits
 from perceptlab.fidelity.tum import associate, load_sequence, read_blank
 from perceptlab.fidelity.twin import flight_dirs
 
@@ -70,8 +71,10 @@ def imu_per_image(frame_t, imu_t, imu_values) -> np.ndarray:
     out = (csum[hi] - csum[lo]) / np.maximum(n, 1)[:, None]
     empty = np.flatnonzero(n == 0)
     if empty.size:
-        near = np.clip(np.searchsorted(imu_t, frame_t[empty]), 0, len(imu_t) - 1)
-        out[empty] = v[near]
+        right = np.clip(np.searchsorted(imu_t, frame_t[empty]), 0, len(imu_t) - 1)
+        left = np.clip(right - 1, 0, len(imu_t) - 1)
+        closer = np.abs(imu_t[left] - frame_t[empty]) <= np.abs(imu_t[right] - frame_t[empty])
+        out[empty] = v[np.where(closer, left, right)]
     return out
 
 
@@ -124,27 +127,16 @@ def load_deep_dataset(data_dir, cache_root, *, size=(64, 48), max_dt: float = 0.
                        inputs, cat["frame"], [f for p in parts for f in p["rgb"]], cat["blank"])
 
 
-def split_by_sequence(seq, fractions=(0.6, 0.2, 0.2)) -> dict[str, np.ndarray]:
-    """Train / validation / test row indices that never interleave neighbouring frames.
-
-    With at least 3 sequences: the last sequence is the test split, the one before it
-    validation, the rest training (whole flights, as separate recordings). With fewer:
-    every sequence is cut into three contiguous blocks of time in ``fractions``.
+def split_by_sequence(seq, val_frac: float = 0.2, test_frac: float = 0.2
+                      ) -> dict[str, np.ndarray]:
+    """Train / validation / test row indices: notebook 01's
+    :func:`perceptlab.fidelity.regressors.contiguous_splits`, so both notebooks score on the
+    same images. With at least 3 sequences whole flights (the last for test, the one
+    before for validation); with fewer, contiguous blocks of time in every sequence.
     Returns {"train", "val", "test"} -> sorted (M,) int64 indices.
     """
-    seq = np.asarray(seq)
-    ids = np.unique(seq)
-    rows = np.arange(len(seq))
-    if len(ids) >= 3:
-        return {"train": rows[np.isin(seq, ids[:-2])], "val": rows[seq == ids[-2]],
-                "test": rows[seq == ids[-1]]}
-    f = np.asarray(fractions, float)
-    if f.shape != (3,) or np.any(f <= 0):
-        raise ValueError(f"parameter 'fractions' must be 3 positive numbers, got {fractions}")
-    edges = np.cumsum(f / f.sum())[:2]
-    out: dict[str, list] = {"train": [], "val": [], "test": []}
-    for s in ids:
-        r = rows[seq == s]
-        a, b = (np.round(edges * len(r))).astype(int)
-        out["train"].append(r[:a]), out["val"].append(r[a:b]), out["test"].append(r[b:])
-    return {k: np.concatenate(v).astype(np.int64) for k, v in out.items()}
+    if not (0 < val_frac < 1 and 0 < test_frac < 1 and val_frac + test_frac < 1):
+        raise ValueError(f"parameters 'val_frac'={val_frac} and 'test_frac'={test_frac} must "
+                         "be in (0, 1) and sum to less than 1")
+    masks = contiguous_splits(np.asarray(seq), val_frac, test_frac)
+    return {k: np.flatnonzero(m).astype(np.int64) for k, m in zip(("train", "val", "test"), masks)}

@@ -88,7 +88,8 @@ def burst_window(t, y, seconds: float = 10.0) -> np.ndarray:
     hi = gaps[gaps >= k].min() + 1 if np.any(gaps >= k) else len(t)
     tt = t[lo:hi]
     start = np.clip(t[k] - seconds / 2, tt[0], max(tt[0], tt[-1] - seconds))
-    return lo + np.flatnonzero((tt >= start) & (tt < start + seconds))
+    i0 = int(np.searchsorted(tt, start - 1e-9))  # tolerate rounding in the timestamps
+    return lo + i0 + np.flatnonzero(tt[i0:] < tt[i0] + seconds - 1e-9)
 
 
 def cumulative(t, rate) -> np.ndarray:

@@ -1,0 +1,37 @@
+"""Notebook 02 on the tiny stub: the metrics the issue lists, in sane ranges, and its claims."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+
+@pytest.mark.notebook
+def test_nb02(notebook_metrics):
+    rec = notebook_metrics("02_squeezenet_odometry_error")
+    m = rec["metrics"]
+    for key in ("n_bins", "train_accuracy", "val_accuracy", "val_within_one_accuracy",
+                "chance_accuracy", "val_rmse_rel", "val_pearson", "val_correlation_eq4"):
+        assert key in m, key
+    assert m["chance_accuracy"] == pytest.approx(1 / m["n_bins"])
+    for key in ("train_accuracy", "val_accuracy", "val_within_one_accuracy"):
+        assert 0 <= m[key] <= 1
+    assert m["val_within_one_accuracy"] >= m["val_accuracy"]
+    assert m["val_rmse_rel"] > 0
+    for name in ("rnn_imu", "cnn_lstm", "squeezenet_lstm", "svr"):
+        assert {"rmse_rel", "pearson"} <= set(m[name]), name
+        if m[name]["rmse_rel"] is not None:
+            assert m[name]["rmse_rel"] > 0
+        if m[name]["pearson"] is not None:
+            assert -1 <= m[name]["pearson"] <= 1
+    assert set(m["train_val_gap"]) == {"paper (no regularisation)", "regularised", "manoeuvre"}
+    assert all(math.isfinite(g) for g in m["train_val_gap"].values())
+    quantities = {row["quantity"] for row in rec["table"]}
+    assert "SqueezeNet validation accuracy" in quantities
+    paper = {row["quantity"]: row["paper"] for row in rec["table"]}
+    assert paper["SqueezeNet correlation (Pearson)"] == 0.504
+    claims = {c["claim"]: c for c in rec["claims"]}
+    claim = claims["the deep CNN beats the classical and recurrent baselines in correlation"]
+    assert claim["reproduced"] is None  # stub data proves nothing either way
+    assert "SqueezeNet" in claim["evidence"]
