@@ -49,12 +49,14 @@ def plot_runtime_vs_ranking(
         ax.scatter(x, y, s=size, alpha=0.45, color=colours[i % len(colours)], label=setting,
                    edgecolors="k", linewidths=0.5)
         if i == 0:
+            seen: dict[float, int] = {}
             for n, xi, yi in zip(names, x, y):
+                k = seen[round(yi, 2)] = seen.get(round(yi, 2), -1) + 1  # equal ranks: stack
                 ax.annotate((labels or {}).get(n, n), (xi, yi), fontsize=7,
-                            xytext=(4, 4), textcoords="offset points")
+                            xytext=(4, 4 - 11 * k), textcoords="offset points")
     ax.axvline(1000.0 / realtime_hz, ls="--", color="r", lw=1)
-    ax.text(1000.0 / realtime_hz, ax.get_ylim()[1], f" {realtime_hz:g} Hz", color="r",
-            va="top", fontsize=8)
+    ax.text(1000.0 / realtime_hz, 0.99, f" {realtime_hz:g} Hz", color="r", va="top",
+            fontsize=8, transform=ax.get_xaxis_transform())
     ax.set_xscale("log")
     ax.invert_yaxis()  # rank 1 at the top, as "better" reads upwards
     ax.set_xlabel(f"runtime for a batch of {batch} patches (ms, log scale)")
@@ -118,6 +120,7 @@ def plot_speedups(optimisations: Mapping[str, Mapping[str, Mapping]]):
             if not np.isfinite(val):
                 ax.text(x, 0.05, "x", ha="center", color="r", fontsize=9)
     ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xlim(-0.6, len(models) - 0.4)
     ax.set_xticks(np.arange(len(models)), models, rotation=15, fontsize=8)
     ax.set_ylabel("speed-up over eager fp32 (x)")
     ax.set_title("Inference variants on this machine (x = failed or not available)")
