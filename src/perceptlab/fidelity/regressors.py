@@ -149,9 +149,15 @@ def compare_regressors(X_train, y_train, X_val, y_val, names=REGRESSORS, seed: i
 
 
 def score_predictions(y, y_hat) -> dict:
-    """RMSE (Eq. 2), relative RMSE (Eq. 3), correlation as printed (Eq. 4) and Pearson's r."""
-    return {"rmse": rmse(y, y_hat), "rmse_rel": relative_rmse(y, y_hat),
-            "correlation_eq4": correlation_eq4(y, y_hat), "pearson": pearson_r(y, y_hat)}
+    """RMSE (Eq. 2), relative RMSE (Eq. 3), correlation as printed (Eq. 4) and Pearson's r.
+
+    The two correlations are NaN when either signal is constant (they are undefined).
+    """
+    out = {"rmse": rmse(y, y_hat), "rmse_rel": relative_rmse(y, y_hat)}
+    constant = np.ptp(np.asarray(y, float)) == 0 or np.ptp(np.asarray(y_hat, float)) == 0
+    out["correlation_eq4"] = float("nan") if constant else correlation_eq4(y, y_hat)
+    out["pearson"] = float("nan") if constant else pearson_r(y, y_hat)
+    return out
 
 
 def contiguous_splits(flight_id, val_frac: float = 0.2, test_frac: float = 0.2):
