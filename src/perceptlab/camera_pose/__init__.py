@@ -4,7 +4,8 @@
 - :mod:`.twins`     the indoor "Dome" and outdoor "Map" synthetic twins (perceptlab.sim)
 - :mod:`.features`  VGG19 fc7 features (section 2.1) with an on-disk cache
 - :mod:`.lsa`       Latent Semantic Analysis by truncated SVD (section 2.1)
-- :mod:`.models`    combined-domain CNN pair (2.1.1), domain-specific and relationship agents (2.1.2)
+- :mod:`.models`    combined-domain CNN pair (2.1.1), domain-specific and relationship
+                    agents (2.1.2)
 - :mod:`.experiment` training sets 1-3, training, the Eq. 1 metric and median errors (section 3)
 - :mod:`.plots`     the notebook's figures
 """

@@ -167,7 +167,8 @@ def read_panoptic_calibration(path) -> list[PanopticCamera]:
             raise FormatError(f"{where} ({c['name']}): K and R must be 3x3 and t 3x1, got "
                               f"{K.shape}, {R.shape}, {t.shape}")
         if abs(np.linalg.det(R) - 1) > 1e-3:
-            raise FormatError(f"{where} ({c['name']}): R is not a rotation (det {np.linalg.det(R):.4f})")
+            raise FormatError(f"{where} ({c['name']}): R is not a rotation "
+                              f"(det {np.linalg.det(R):.4f})")
         cams.append(PanopticCamera(str(c["name"]), int(c["panel"]), int(c["node"]), K, d, R, t))
     if not cams:
         raise FormatError(f"{path}:{_line_of(text, 'cameras')}: empty 'cameras' list")

@@ -52,7 +52,7 @@ class LSA:
     def energy(self) -> np.ndarray:
         """Cumulative retained energy for 1..min(N, D) components, in [0, 1]."""
         e = self.singular_values_**2
-        return np.cumsum(e) / e.sum()
+        return np.minimum(np.cumsum(e) / e.sum(), 1.0)  # rounding can overshoot 1
 
     @property
     def retained_energy(self) -> float:

@@ -10,11 +10,27 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .experiment import (DOMAINS, TargetScaler, ckpt, config_name, config_tag, predict, score,
-                         split_validation, torch_threads, train_regressor)
+from .experiment import (
+    DOMAINS,
+    TargetScaler,
+    ckpt,
+    config_name,
+    config_tag,
+    predict,
+    score,
+    split_validation,
+    torch_threads,
+    train_regressor,
+)
 from .lsa import LSA
-from .models import (CombinedDomainModel, DomainRelationshipAgent, DomainSpecificAgent,
-                     arrange_method_a, arrange_method_b, grid_shape)
+from .models import (
+    CombinedDomainModel,
+    DomainRelationshipAgent,
+    DomainSpecificAgent,
+    arrange_method_a,
+    arrange_method_b,
+    grid_shape,
+)
 
 
 def _agent_features(agent, X):
@@ -62,7 +78,9 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
     s_fit, s_val, s_te = (scaler.transform(y) for y in (y_tr[fit_], y_tr[val], y_te))
     tag = dict(set=name, data=data_tag, k=n_components, **train_cfg)
 
-    def train(model, X, y, Xv, yv, label, cfg):
+    def train(model_cls, args, X, y, Xv, yv, label, cfg):
+        torch.manual_seed(seed)  # the initial weights depend on the seed only
+        model = model_cls(*args, **cfg)
         cdir = ckpt(checkpoint_root, name, f"{label}_{config_tag(**tag, label=label, **cfg)}")
         return train_regressor(model, X, y, Xv, yv, seed=seed, checkpoint_dir=cdir,
                                progress=progress, desc=f"{name} {label}", **train_cfg)
@@ -75,7 +93,7 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
     # --- combined-domain single model (section 2.1.1), one run per configuration
     best_val = np.inf
     for cfg in combined_sweep:
-        r = train(CombinedDomainModel(grid, **cfg), X_fit, s_fit, X_val, s_val, "combined", cfg)
+        r = train(CombinedDomainModel, (grid,), X_fit, s_fit, X_val, s_val, "combined", cfg)
         entry = {"config": cfg, "name": config_name(cfg),
                  "val_rmse": r.history[r.best_epoch]["val_rmse"], "best_epoch": r.best_epoch,
                  "score": scored(predict(r.model, X_te))}
@@ -89,7 +107,7 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
         dscale = TargetScaler().fit(y_tr[fit_][m_fit])
         best = None
         for cfg in agent_sweep:
-            r = train(DomainSpecificAgent(grid, **cfg), X_fit[m_fit],
+            r = train(DomainSpecificAgent, (grid,), X_fit[m_fit],
                       dscale.transform(y_tr[fit_][m_fit]), X_val[m_val],
                       dscale.transform(y_tr[val][m_val]), f"agent_{dom}", cfg)
             v = r.history[r.best_epoch]["val_rmse"]
@@ -104,8 +122,8 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
                                  ("ensemble_b", arrange_method_b, 1)):
         A = [arrange([f[idx] for f in feats[k]]).numpy() for k in ("fit", "val", "test")]
         A_fit, A_val, A_te = _standardise(*A)
-        rel = DomainRelationshipAgent(len(DOMAINS), A_fit.shape[2], **relation_cfg)
-        r = train(rel, A_fit, s_fit, A_val, s_val, method, relation_cfg)
+        r = train(DomainRelationshipAgent, (len(DOMAINS), A_fit.shape[2]), A_fit, s_fit, A_val,
+                  s_val, method, relation_cfg)
         res[method] = {"val_rmse": r.history[r.best_epoch]["val_rmse"],
                        "best_epoch": r.best_epoch, "score": scored(predict(r.model, A_te))}
     vals = {"single": res["single"]["val_rmse"], "ensemble_a": res["ensemble_a"]["val_rmse"],

@@ -32,8 +32,12 @@ from perceptlab.sim import Box, PinholeCamera, Rectangle, Sphere, render
 from perceptlab.sim import textures as tx
 from perceptlab.sim.body import BodyPose, BodyShape, body_joints, body_primitives
 
-from .formats import PanopticCamera, panoptic_to_cambridge, write_cambridge, \
-    write_panoptic_calibration
+from .formats import (
+    PanopticCamera,
+    panoptic_to_cambridge,
+    write_cambridge,
+    write_panoptic_calibration,
+)
 
 MAP_LOCATIONS = ("nadir_square", "stadthaus", "rathaus", "obelisk_square")
 MAP_CENTRES = {"nadir_square": (0.0, 0.0), "stadthaus": (400.0, 0.0),
@@ -80,11 +84,13 @@ def dome_cameras(n_panels: int, n_nodes: int, size: int, rng: np.random.Generato
 def dome_static(rng: np.random.Generator, n_walls: int = 12, radius: float = 3.4) -> list:
     """Floor and a ring of dome panels, each with its own texture (so views differ)."""
     prims = [Rectangle((0, 0, 0), (1, 0, 0), (0, 1, 0), (2 * radius, 2 * radius),
-                       tx.value_noise(rng, size_m=(1.5, 1.5), colors=((60, 55, 50), (170, 160, 140))),
+                       tx.value_noise(rng, size_m=(1.5, 1.5),
+                                      colors=((60, 55, 50), (170, 160, 140))),
                        2, 1)]
     makers = [lambda: tx.poster(rng, size_m=(1.2, 1.2)), lambda: tx.bricks(rng, size_m=(1.0, 1.0)),
               lambda: tx.stripes(int(rng.integers(3, 8)), tuple(rng.integers(0, 255, 3)),
-                                 (230, 230, 230), size_m=(1.0, 1.0), vertical=bool(rng.random() < .5)),
+                                 (230, 230, 230), size_m=(1.0, 1.0),
+                                 vertical=bool(rng.random() < .5)),
               lambda: tx.checker(int(rng.integers(3, 7)), tuple(rng.integers(0, 120, 3)),
                                  tuple(rng.integers(140, 255, 3)), size_m=(1.4, 1.4))]
     side = 2 * radius * np.tan(np.pi / n_walls) + 0.05
@@ -136,7 +142,8 @@ def write_dome(out: Path, n_train: int, n_test: int, size: int, seed: int = 0,
                 c = cams[ci]
                 T_cw = np.eye(4)
                 T_cw[:3, :3], T_cw[:3, 3] = c.R, c.t / 100.0
-                img = render(prims, PinholeCamera(c.K, size, size), T_cw, background=(235, 235, 235)).rgb
+                img = render(prims, PinholeCamera(c.K, size, size), T_cw,
+                             background=(235, 235, 235)).rgb
                 rel = f"vgaImgs/{c.name}/{c.name}_{frame:08d}.png"
                 _save_png(out / rel, img)
                 lists[split].append(rel)
@@ -160,27 +167,33 @@ def map_scene(rng: np.random.Generator) -> dict[str, list]:
         cx, cy = MAP_CENTRES[loc]
         ground_tex = {
             "nadir_square": tx.checker(10, (120, 110, 100), (205, 195, 180), size_m=(30, 30)),
-            "stadthaus": tx.value_noise(rng, size_m=(40, 40), colors=((80, 80, 85), (170, 170, 165))),
+            "stadthaus": tx.value_noise(rng, size_m=(40, 40),
+                                        colors=((80, 80, 85), (170, 170, 165))),
             "rathaus": tx.stripes(5, (140, 120, 90), (210, 200, 170), size_m=(25, 25)),
-            "obelisk_square": tx.value_noise(rng, size_m=(25, 25), colors=((150, 140, 120), (235, 225, 200))),
+            "obelisk_square": tx.value_noise(rng, size_m=(25, 25),
+                                             colors=((150, 140, 120), (235, 225, 200))),
         }[loc]
-        prims = [base, Rectangle((cx, cy, 0), (1, 0, 0), (0, 1, 0), (260, 260), ground_tex, 2, 2 + li)]
+        prims = [base, Rectangle((cx, cy, 0), (1, 0, 0), (0, 1, 0), (260, 260), ground_tex,
+                                 2, 2 + li)]
         iid = 10 * (li + 1)
         if loc == "nadir_square":  # low kiosks and a fountain on a paved square
             for k in range(8):
                 x, y = cx + rng.uniform(-60, 60), cy + rng.uniform(-60, 60)
-                prims.append(Box((x, y, 1.5), (rng.uniform(4, 10), rng.uniform(4, 10), 3), np.eye(3),
+                prims.append(Box((x, y, 1.5), (rng.uniform(4, 10), rng.uniform(4, 10), 3),
+                                 np.eye(3),
                                  tx.random_texture(rng, (3, 3)), 3, iid + k))
             prims.append(Sphere((cx, cy, 0), 6.0, (90, 130, 190), 3, iid + 9))
         elif loc == "stadthaus":  # a long brick block in a U around a courtyard
-            for k, (dx, dy, sx, sy) in enumerate([(0, 30, 90, 16), (-37, -5, 16, 60), (37, -5, 16, 60)]):
+            wings = [(0, 30, 90, 16), (-37, -5, 16, 60), (37, -5, 16, 60)]
+            for k, (dx, dy, sx, sy) in enumerate(wings):
                 prims.append(Box((cx + dx, cy + dy, 9), (sx, sy, 18), np.eye(3),
                                  tx.bricks(rng, size_m=(8, 8)), 3, iid + k))
         elif loc == "rathaus":  # a hall and a tall striped tower
             prims.append(Box((cx - 10, cy, 10), (60, 30, 20), np.eye(3),
                              tx.poster(rng, size_m=(15, 15)), 3, iid))
             prims.append(Box((cx + 28, cy + 5, 25), (10, 10, 50), np.eye(3),
-                             tx.stripes(4, (90, 60, 50), (220, 200, 170), size_m=(10, 10), vertical=False),
+                             tx.stripes(4, (90, 60, 50), (220, 200, 170), size_m=(10, 10),
+                                        vertical=False),
                              3, iid + 1))
         else:  # obelisk on a square ringed by trees
             prims.append(Box((cx, cy, 14), (3, 3, 28), np.eye(3), tx.solid((110, 100, 90)), 3, iid))

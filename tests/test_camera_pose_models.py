@@ -1,0 +1,202 @@
+"""Features, LSA, the paper 004 networks, training sets and the pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import torchvision
+from sklearn.decomposition import TruncatedSVD
+
+from perceptlab.camera_pose import features as fx
+from perceptlab.camera_pose.experiment import (
+    SET_RATIOS,
+    TargetScaler,
+    make_sets,
+    physical_errors,
+    score,
+    set_counts,
+    train_regressor,
+)
+from perceptlab.camera_pose.lsa import LSA
+from perceptlab.camera_pose.models import (
+    CombinedDomainModel,
+    DomainRelationshipAgent,
+    DomainSpecificAgent,
+    arrange_method_a,
+    arrange_method_b,
+    grid_shape,
+)
+from perceptlab.camera_pose.pipeline import run_set
+
+
+def test_grid_shape():
+    assert grid_shape(64) == (8, 8) and grid_shape(16) == (4, 4) and grid_shape(32) == (4, 8)
+    assert grid_shape(7) == (1, 7)
+
+
+def test_lsa_matches_sklearn_truncated_svd():
+    rng = np.random.default_rng(0)
+    X = np.abs(rng.normal(size=(40, 30))) @ rng.normal(size=(30, 60))
+    lsa = LSA(5).fit(X)
+    ref = TruncatedSVD(5, algorithm="arpack", random_state=0).fit(X)
+    np.testing.assert_allclose(lsa.singular_values_[:5], ref.singular_values_, rtol=1e-6)
+    # same subspace, up to the sign of each component
+    np.testing.assert_allclose(np.abs(lsa.components_ @ ref.components_.T), np.eye(5), atol=1e-6)
+    P = lsa.transform(X, standardise=False)
+    np.testing.assert_allclose(np.abs(P), np.abs(ref.transform(X)), rtol=1e-4, atol=1e-4)
+    Z = lsa.transform(X)
+    np.testing.assert_allclose(Z.mean(0), 0, atol=1e-5)
+    np.testing.assert_allclose(Z.std(0), 1, atol=1e-4)
+    e = lsa.energy()
+    assert np.all(np.diff(e) >= -1e-12) and e[-1] == pytest.approx(1.0)
+    assert lsa.retained_energy == pytest.approx(e[4])
+    with pytest.raises(ValueError, match="n_components=41"):
+        LSA(41).fit(X)
+
+
+def test_fc7_is_torchvision_vgg19_classifier_5(tmp_path):
+    net = fx.VGG19FC7(None, seed=3)
+    torch.manual_seed(3)
+    ref = torchvision.models.vgg19(weights=None).eval()
+    x = torch.randn(2, 3, 32, 32)
+    with torch.no_grad():
+        want = ref.classifier[:5](torch.flatten(ref.avgpool(ref.features(x)), 1))
+        got = net(x)
+    assert got.shape == (2, 4096) and torch.all(got >= 0)  # fc7 is taken after its ReLU
+    torch.testing.assert_close(got, want)
+    # a checkpoint in the hub layout is found and loaded; none there means None
+    assert fx.find_vgg19_weights(tmp_path) is None
+    (tmp_path / "checkpoints").mkdir()
+    torch.save(ref.state_dict(), tmp_path / "checkpoints" / "vgg19-test.pth")
+    path = fx.find_vgg19_weights(tmp_path)
+    assert path.name == "vgg19-test.pth"
+    with torch.no_grad():
+        torch.testing.assert_close(fx.VGG19FC7(path)(x), want)
+
+
+def test_feature_cache_is_keyed_by_images_and_weights(tmp_path):
+    import cv2
+    rng = np.random.default_rng(0)
+    paths = []
+    for i in range(3):
+        p = tmp_path / f"im{i}.png"
+        cv2.imwrite(str(p), rng.integers(0, 255, (40, 40, 3), dtype=np.uint8))
+        paths.append(p)
+    k = fx.cache_key(paths, "random(seed=0)", 32)
+    assert k != fx.cache_key(paths[:2], "random(seed=0)", 32)
+    assert k != fx.cache_key(paths, "vgg19-dcbb9e9d.pth", 32)
+    assert k != fx.cache_key(paths, "random(seed=0)", 64)
+    f1, i1 = fx.extract_fc7(paths, size=32, cache_dir=tmp_path / "c", batch_size=2)
+    f2, i2 = fx.extract_fc7(paths, size=32, cache_dir=tmp_path / "c")
+    assert not i1["cached"] and i2["cached"] and i1["weights"] == "random(seed=0)"
+    np.testing.assert_array_equal(f1, f2)
+    cv2.imwrite(str(paths[0]), np.zeros((40, 40, 3), np.uint8))  # new content, new key
+    assert fx.cache_key(paths, "random(seed=0)", 32) != k
+    with pytest.raises(FileNotFoundError, match="nope.png"):
+        fx.load_images([tmp_path / "nope.png"], 32)
+
+
+def test_network_shapes_and_method_arrangements():
+    x = torch.randn(5, 64)
+    for fs in ((2, 2), (1, 2)):
+        for n_dense in (2, 4):
+            m = CombinedDomainModel((8, 8), filter_size=fs, n_dense=n_dense,
+                                    activation="tanh+linear")
+            assert m(x).shape == (5, 7)
+    a = DomainSpecificAgent((8, 8))
+    out, hid = a(x, return_hidden=True)
+    assert out.shape == (5, 7) and hid.shape == (5, 128)
+    torch.testing.assert_close(a(x), out)
+    A = arrange_method_a([out, out + 1])
+    B = arrange_method_b([hid, hid])
+    assert A.shape == (5, 2, 7) and B.shape == (5, 2, 128)
+    torch.testing.assert_close(A[:, 1], out + 1)
+    assert DomainRelationshipAgent(2, 7)(A).shape == (5, 7)
+    assert DomainRelationshipAgent(2, 128, filter_size=(1, 2))(B).shape == (5, 7)
+    with pytest.raises(ValueError, match="activation"):
+        CombinedDomainModel((8, 8), activation="sigmoid")
+    with pytest.raises(ValueError, match="n_dense"):
+        DomainSpecificAgent((8, 8), n_dense=3)
+
+
+def test_training_sets_keep_ratios_and_nest():
+    sets = make_sets(30, 30, 20, np.random.default_rng(0))
+    for name, (a, b) in SET_RATIOS.items():
+        n_in, n_out = len(sets[name]["indoor"]), len(sets[name]["outdoor"])
+        assert n_in + n_out == 20 and n_in * b == n_out * a
+    assert set(sets["set1"]["indoor"]) <= set(sets["set2"]["indoor"])
+    assert set(sets["set1"]["outdoor"]) <= set(sets["set3"]["outdoor"])
+    assert set_counts(2000, (1, 3)) == (500, 1500)
+    with pytest.raises(ValueError, match="scale"):
+        make_sets(10, 30, 20, np.random.default_rng(0))
+
+
+def test_scaler_round_trip_and_errors():
+    rng = np.random.default_rng(1)
+    y = rng.normal(size=(10, 7)) * [1, 1, 1, 1, 10, 20, 0] + 5
+    s = TargetScaler().fit(y)
+    np.testing.assert_allclose(s.inverse(s.transform(y)), y, atol=1e-5)
+    q = np.array([[1.0, 0, 0, 0]])
+    q90 = np.array([[np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]]) * 3  # scale is ignored
+    t_err, r_err = physical_errors(np.c_[q, [[0, 0, 0]]], np.c_[q90, [[3, 4, 0]]])
+    assert t_err[0] == pytest.approx(5.0) and r_err[0] == pytest.approx(90.0)
+
+
+def _toy(n, rng):
+    """Features that carry the pose: a random linear image of it plus noise."""
+    dom = np.array(["indoor", "outdoor"])[np.arange(n) % 2]
+    q = rng.normal(size=(n, 4))
+    q[:, 0] = np.abs(q[:, 0]) + 2
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    t = rng.normal(size=(n, 3)) * np.where(dom == "indoor", 1.0, 50.0)[:, None]
+    y = np.c_[q, t]
+    W = np.random.default_rng(99).normal(size=(8, 4096))
+    F = np.abs(np.c_[y, dom == "indoor"] @ W + 0.01 * rng.normal(size=(n, 4096))).astype(np.float32)
+    return F, y, dom
+
+
+def test_score_medians_per_domain_and_location():
+    rng = np.random.default_rng(0)
+    _, y, dom = _toy(6, rng)
+    s = score(y, y, y, y, dom, ["a", "b", "a", "b", "a", "c"])
+    assert s["rmse"] == 0 and s["domains"]["indoor"]["median_translation_error_m"] == 0
+    assert s["locations"]["c"]["n"] == 1
+
+
+def test_pipeline_same_seed_same_metrics_and_learns():
+    rng = np.random.default_rng(0)
+    F_tr, y_tr, d_tr = _toy(48, rng)
+    F_te, y_te, d_te = _toy(16, rng)
+    kw = dict(n_components=16,
+              combined_sweep=[{"rot_filters": (16, 16, 16, 16), "trans_filters": (16, 16, 16, 16),
+                               "n_dense": 2}],
+              agent_sweep=[{"activation": "tanh+linear", "n_dense": 2,
+                            "filters": (16, 16, 16, 16)}],
+              relation_cfg={"filters": (16, 16), "hidden": (32,)},
+              train_cfg={"epochs": 4, "batch_size": 16, "optimizer": "adam"}, seed=5)
+    r1 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, **kw)
+    r2 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, **kw)
+    for m in ("single", "ensemble_a", "ensemble_b"):
+        assert r1[m]["score"]["rmse"] == r2[m]["score"]["rmse"]
+        assert np.isfinite(r1[m]["score"]["rmse"])
+    assert r1["best_model"] in ("single", "ensemble_a", "ensemble_b")
+    assert r1["n_train"] == 48 and r1["n_val"] == 8 and r1["grid"] == (4, 4)
+    assert 0 < r1["lsa"].retained_energy <= 1
+
+
+@pytest.mark.parametrize("optimizer", ["adam", "adadelta"])
+def test_combined_model_learns_a_linear_pose_map(optimizer):
+    """Targets a linear function of the grid: the validation Eq. 1 RMSE must fall well
+    below that of predicting the mean (1 on standardised targets)."""
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(260, 16)).astype(np.float32)
+    y = X @ rng.normal(size=(16, 7))
+    y = ((y - y.mean(0)) / y.std(0)).astype(np.float32)
+    torch.manual_seed(0)
+    m = CombinedDomainModel((4, 4), (16, 16, 16, 16), (16, 16, 16, 16), n_dense=2)
+    r = train_regressor(m, X[:200], y[:200], X[200:], y[200:], epochs=25, batch_size=32,
+                        optimizer=optimizer, progress=False)
+    assert r.history[0]["val_rmse"] > 0.9
+    assert r.history[r.best_epoch]["val_rmse"] < 0.8

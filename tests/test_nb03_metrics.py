@@ -1,0 +1,33 @@
+"""Notebook 03 (paper 004) on the tiny stubs: the metrics.json keys of issue 5 and sane values."""
+
+from __future__ import annotations
+
+import math
+
+SETS = ("set1", "set2", "set3")
+
+
+def test_nb03_metrics(notebook_metrics):
+    m = notebook_metrics("03_camera_pose_ensemble")
+    x = m["metrics"]
+    assert x["vgg19_weights"] in ("imagenet", "random")
+    if x["vgg19_weights"] == "random":
+        assert any("RANDOMLY" in n for n in m["notes"])
+    assert x["lsa_components"] == 9 and 0 < x["lsa_energy"] <= 1
+    assert x["feature_size"] == 64 and x["n_train_per_set"] == 20 and x["n_test_per_domain"] == 6
+    for s in SETS:
+        block = x[s]
+        for k in ("single_model_rmse", "ensemble_a_rmse", "ensemble_b_rmse"):
+            assert math.isfinite(block[k]) and 0 < block[k] < 50, (s, k, block[k])
+        for dom in ("indoor", "outdoor"):
+            t = block[dom]["median_translation_error_m"]
+            r = block[dom]["median_rotation_error_deg"]
+            assert 0 <= t < 2000 and 0 <= r <= 180, (s, dom, t, r)
+        # the Map twin has four locations, the Dome one
+        assert {"Dome", "nadir_square", "stadthaus", "rathaus", "obelisk_square"} <= set(
+            block["locations"])
+    assert x["set2"]["n_train"] == x["set1"]["n_train"] == 20
+    claims = {c["claim"]: c for c in m["claims"]}
+    assert len(claims) == 3 and all(isinstance(c["reproduced"], bool) for c in claims.values())
+    papers = [row["paper"] for row in m["table"] if row["quantity"].startswith("Table 2 set")]
+    assert papers == [0.474, 0.495, 0.131, 0.548, 0.391, 0.137, 0.495, 0.686, 0.112]
