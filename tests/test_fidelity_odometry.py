@@ -95,3 +95,18 @@ def test_same_input_same_estimate(room):
     runs = [RGBDOdometry(cam.K).run([(i / 30, g, d) for i, (g, d) in enumerate(frames)])[0]
             for _ in range(2)]
     assert np.array_equal(runs[0].xyz, runs[1].xyz) and np.array_equal(runs[0].q, runs[1].q)
+
+
+def test_gyro_fallback_integrates_the_rotation(room):
+    from perceptlab.geometry import so3_exp
+
+    prims, cam = room
+    (g, d), = _frames(prims, cam, _path(n=1))
+    vo = RGBDOdometry(cam.K, fallback="gyro")
+    vo.track(g, d, 0.0)
+    blank = np.full_like(g, 235)
+    w = np.array([0.0, 0.3, 0.0])  # rad/s about the camera's y axis
+    gyro = np.array([[0.0, *w], [1 / 60, *w], [1 / 30, *w]])
+    T, info = vo.track(blank, d, 1 / 30, gyro=gyro)
+    assert not info.tracked
+    assert np.allclose(T[:3, :3], so3_exp(w / 30), atol=1e-9)

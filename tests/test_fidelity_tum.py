@@ -125,3 +125,25 @@ def test_reads_real_tum_trajectories():
     est = read_trajectory(REAL / "freiburg1_xyz-rgbdslam.txt")
     assert len(gt) > 2900 and len(est) > 700
     assert 0.009 < np.median(np.diff(gt.t)) < 0.011  # 100 Hz motion capture
+
+
+def test_real_layout_without_twin_files_runs_odometry(tmp_path):
+    """A folder as TUM ships it (no estimate, no imu.txt, no intrinsics, accelerometer.txt):
+    the loader falls back to the published calibration and the notebook pipeline runs our
+    odometry and the image-only blank proxy."""
+    from perceptlab.fidelity.pipeline import prepare_flight
+
+    seq_dir = tmp_path / "rgbd_dataset_freiburg1_test"
+    shutil.copytree(STUB, seq_dir)
+    for name in ("estimate.txt", "imu.txt", "intrinsics.json", "blank.txt"):
+        (seq_dir / name).unlink()
+    _write(seq_dir / "accelerometer.txt", ["# accelerometer", "# timestamp ax ay az",
+                                          "1000.0 0.1 -9.8 0.2", "1000.5 0.1 -9.7 0.2"])
+    seq = load_sequence(seq_dir)
+    assert seq.estimate is None and seq.imu.values.shape == (2, 3)
+    w = seq.intrinsics.width
+    assert w == 128 and seq.intrinsics.fx == pytest.approx(517.3 * w / 640)
+    fd = prepare_flight(seq)
+    assert fd.ran_odometry and fd.blank_source == "image proxy"
+    assert len(fd.labels) == len(seq) and np.isfinite(fd.labels.rate).all()
+    assert ((fd.blank >= 0) & (fd.blank <= 1)).all()

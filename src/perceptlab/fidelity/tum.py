@@ -239,7 +239,8 @@ def write_intrinsics(root, intr: Intrinsics) -> Path:
 
 
 def read_intrinsics(root, width: int = 640, height: int = 480) -> Intrinsics:
-    """``intrinsics.json``, else the published calibration chosen by the folder name."""
+    """``intrinsics.json``, else the published calibration chosen by the folder name
+    (freiburg1/2/3, else the ROS default), rescaled from 640x480 to ``width`` x ``height``."""
     root = Path(root)
     p = root / "intrinsics.json"
     if p.exists():
@@ -254,7 +255,10 @@ def read_intrinsics(root, width: int = 640, height: int = 480) -> Intrinsics:
             raise TumFormatError(p, None, f"intrinsics must be positive, got {d}")
         return intr
     key = next((k for k in ("freiburg1", "freiburg2", "freiburg3") if k in root.name), "default")
-    return Intrinsics(*TUM_INTRINSICS[key], width, height)
+    fx, fy, cx, cy = TUM_INTRINSICS[key]
+    sx, sy = width / 640.0, height / 480.0  # the calibrations are for 640x480 images
+    return Intrinsics(fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5, width,
+                      height)
 
 
 # --------------------------------------------------------------------------- images
