@@ -107,3 +107,15 @@ def test_as_module_casts_outputs_and_reaches_inner_layers():
     assert wrapped.a.out_features == 3  # looked up on the prepared copy
     with pytest.raises(AttributeError):
         _ = pv.as_module(lambda x: x).no_such_layer
+
+
+def test_same_seed_same_non_timing_results():
+    def once():
+        torch.manual_seed(0)
+        model, x = TwoHead(), torch.randn(3, 1, 8, 8)
+        res = pv.compare_variants(model, x, ("channels_last", "int8_dynamic_linear"), warmup=0,
+                                  repeats=1, evaluate=lambda r: {
+                                      "s": float(pv.flatten_outputs(r(x))[0].sum())})
+        return {v: (r["metrics"], r["max_abs_diff"]) for v, r in res.items()}
+
+    assert once() == once()
