@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -101,7 +101,7 @@ def run_squeezenet(ds: DeepDataset, splits: dict, *, n_bins: int = 16, source: s
         ckpt = Path(checkpoint_root) / f"squeezenet_{key}"
     torch.manual_seed(seed)  # the initial weights, too, follow the seed
     model = OdometryErrorSqueezeNet(n_bins=n_bins, in_channels=2, dropout=dropout)
-    config.is_flow = source == "flow"
+    config = replace(config, is_flow=source == "flow")  # mirrored flows change sign
     res = train_classifier(model, x["train"], c["train"], x["val"], c["val"], config=config,
                            groups=groups, checkpoint_dir=ckpt, seed=seed, device=device,
                            progress=progress)

@@ -89,7 +89,7 @@ class TrainConfig:
     def __post_init__(self):
         for name in ("iterations", "eval_every", "batch_size", "decay_every"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
                 raise ValueError(f"parameter {name!r} must be a positive integer, got {v!r}")
         if self.lr <= 0 or not 0 < self.lr_decay <= 1 or self.weight_decay < 0:
             raise ValueError(f"bad optimiser settings lr={self.lr}, lr_decay={self.lr_decay}, "
