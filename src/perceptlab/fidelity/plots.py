@@ -58,12 +58,23 @@ def detections_figure(rgb, harris_xy, brisk_kps):
     return fig
 
 
-def figure6_prediction(t, y, y_hat, name: str):
-    """True and predicted error rate over time on the test split."""
+def figure6_prediction(t, y, y_hat, name: str, groups=None):
+    """True and predicted error rate over time on the test split. ``groups`` (N,) flight ids:
+    each flight's block is drawn after the previous one, separated by a dashed line."""
+    t, y, y_hat = (np.asarray(a, float) for a in (t, y, y_hat))
+    groups = np.zeros(len(t), int) if groups is None else np.asarray(groups)
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    ax.plot(t, y, color="tab:blue", lw=1, label="true error rate")
-    ax.plot(t, y_hat, color="tab:red", lw=1, label=f"predicted ({name})")
-    ax.set_xlabel("time (s)")
+    offset = 0.0
+    for i, g in enumerate(np.unique(groups)):
+        m = groups == g
+        tt = t[m] - t[m][0] + offset
+        ax.plot(tt, y[m], color="tab:blue", lw=1, label="true error rate" if i == 0 else None)
+        ax.plot(tt, y_hat[m], color="tab:red", lw=1,
+                label=f"predicted ({name})" if i == 0 else None)
+        if i:
+            ax.axvline(offset, color="gray", ls="--", lw=0.8)
+        offset = tt[-1] + (tt[1] - tt[0] if len(tt) > 1 else 0.1)
+    ax.set_xlabel("test time (s), flights one after another")
     ax.set_ylabel("mean axis error rate (m/s)")
     ax.legend()
     ax.set_title("Figure 6 style: true and predicted error rate, test split")
