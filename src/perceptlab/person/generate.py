@@ -59,6 +59,11 @@ class TwinConfig:
     version: int = 1                # bump when the generator changes
 
 
+# the full-profile twin of notebook 04 (sized for ~8 minutes on two CPU cores)
+FULL_CONFIG = TwinConfig(n_identities=12, n_orientation_only=4, n_shared=4, per_posture=10,
+                         per_orientation_person=25, per_building=40, n_frames=12)
+
+
 def _identities(cfg: TwinConfig, rng):
     """Shapes and splits: multi-task and orientation-only persons are split separately
     (so each split has both kinds); shared persons keep their multi-task split."""
@@ -92,7 +97,8 @@ def write_twin(out_dir, cfg: TwinConfig, progress: bool = False) -> dict:
             else:
                 spec = random_person(who, shapes[who], posture, srng, cfg.min_distance,
                                      cfg.max_distance)
-                s = person_sample(spec, srng, occlude=kind == "mt" and srng.random() < cfg.occlude_p)
+                occlude = kind == "mt" and srng.random() < cfg.occlude_p
+                s = person_sample(spec, srng, occlude=occlude)
                 s_split = split[who]
             if s is not None:
                 break

@@ -140,9 +140,9 @@ class PersonNet(nn.Module):
         heads = {}
         for t in tasks:
             if t == "orientation" and orientation_hidden:
-                heads[t] = nn.Sequential(nn.Dropout(dropout), nn.Linear(feat_dim, orientation_hidden),
-                                         nn.ReLU(inplace=True), nn.Dropout(dropout),
-                                         nn.Linear(orientation_hidden, 2))
+                heads[t] = nn.Sequential(
+                    nn.Dropout(dropout), nn.Linear(feat_dim, orientation_hidden),
+                    nn.ReLU(inplace=True), nn.Dropout(dropout), nn.Linear(orientation_hidden, 2))
             else:
                 heads[t] = nn.Sequential(nn.Dropout(dropout), nn.Linear(feat_dim, N_OUTPUTS[t]))
         self.heads = nn.ModuleDict(heads)

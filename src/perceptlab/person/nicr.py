@@ -252,7 +252,8 @@ def load_orientation(root, split: str) -> list[PatchRecord]:
         if dpath.exists():
             depth, mask = read_depth(dpath), read_mask(mpath)
         else:  # full images only: crop them, as the dataset's package does
-            dpath, mpath = split_dir / "small" / pdir / dpath.name, split_dir / "small" / pdir / mpath.name
+            full_dir = split_dir / "small" / pdir
+            dpath, mpath = full_dir / dpath.name, full_dir / mpath.name
             depth, mask = read_depth(dpath)[y0:y1, x0:x1], read_mask(mpath)[y0:y1, x0:x1]
         if depth.shape != (y1 - y0, x1 - x0) or mask.shape != depth.shape:
             raise DatasetFormatError(f"{dpath}: patch {depth.shape} / mask {mask.shape} do not "

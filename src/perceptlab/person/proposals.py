@@ -157,6 +157,9 @@ class RegionProposer:
         fixed = np.zeros(n1 * n2, bool)
         s_cells = cells(struct)
         fixed[s_cells[s_cells >= 0]] = True
+        # one cell of margin: a wall's lower points can fall into the cell beside its top
+        # points (perspective, depth noise), and must not survive as an "object"
+        fixed = ndimage.binary_dilation(fixed.reshape(n1, n2), np.ones((3, 3), bool)).ravel()
         occupied = (hist >= self.min_cell_points) & ~fixed
         comp, _ = ndimage.label(occupied.reshape(n1, n2), structure=np.ones((3, 3)))
         comp = comp.ravel()

@@ -74,7 +74,8 @@ def posed_person(spec: PersonSpec, rng: np.random.Generator, instance_id: int):
         seat_h = rng.uniform(0.42, 0.5) if spec.seat == "chair" else rng.uniform(0.55, 0.75)
         knee = (1.6, 1.9) if spec.seat == "chair" else (1.1, 1.6)
         pose = BodyPose(position=(px, py), yaw=facing - torso_yaw, torso_yaw=torso_yaw,
-                        torso_pitch=float(rng.uniform(-0.15, 0.25)), hip_flex=_pair(rng, 1.35, 1.65),
+                        torso_pitch=float(rng.uniform(-0.15, 0.25)),
+                        hip_flex=_pair(rng, 1.35, 1.65),
                         hip_abd=_pair(rng, 0.05, 0.3, 0.05), knee_flex=_pair(rng, *knee),
                         pelvis_height=float(seat_h + 0.045 * spec.shape.height * spec.shape.build),
                         **arms)

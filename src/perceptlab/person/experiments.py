@@ -1,0 +1,132 @@
+"""The experiment loops of paper 000 sections V-B to V-D, kept out of the notebook.
+
+Each function trains a family of runs with :func:`.training.train_person_net` and
+returns plain dicts of test metrics (``orientation_mae_deg``, ``posture_bacc``,
+``person_f1``) that go straight into metrics.json.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from tqdm.auto import tqdm
+
+from .data import stack_records
+from .evaluation import TASK_METRIC, own_best_epoch, predict, rank_sum_epoch, task_metrics
+from .losses import eq2_weights
+from .models import TASKS
+from .training import TrainConfig, TrainResult, epoch_model, split_metrics, train_person_net
+
+
+class SplitCache:
+    """The three splits stacked once per input size: ``cache[(H, W)]['train']``."""
+
+    def __init__(self, records: dict[str, list]):
+        self.records = records
+        self._data: dict = {}
+
+    def __getitem__(self, size):
+        size = tuple(size)
+        if size not in self._data:
+            self._data[size] = {s: stack_records(r, size) for s, r in self.records.items()}
+        return self._data[size]
+
+
+def run_one(cfg: TrainConfig, cache: SplitCache, ckpt=None,
+            device="cpu") -> tuple[TrainResult, dict]:
+    """Train one configuration; returns (the run, its test metrics)."""
+    d = cache[cfg.input_size]
+    res = train_person_net(cfg, d["train"], d["valid"], checkpoint_root=ckpt, device=device)
+    return res, split_metrics(res, d["test"], device)
+
+
+def single_task_baselines(backbones, cache: SplitCache, base: TrainConfig, *, size_for,
+                          epochs_for, ckpt_for=lambda b: None, device="cpu", keep=()):
+    """Table I: every backbone trained on each task alone.
+
+    Returns ({backbone: {metric: value}}, {(backbone, task): TrainResult} for the
+    backbones in ``keep``).
+    """
+    table: dict[str, dict] = {}
+    kept = {}
+    runs = [(b, t) for b in backbones for t in TASKS]
+    for b, t in tqdm(runs, desc="single-task baselines"):
+        cfg = replace(base, backbone=b, tasks=(t,), input_size=size_for(b), epochs=epochs_for(b))
+        res, m = run_one(cfg, cache, ckpt_for(b), device)
+        key = TASK_METRIC[t][0]
+        table.setdefault(b, {})[key] = m[key]
+        if b in keep:
+            kept[(b, t)] = res
+    return table, kept
+
+
+def dual_task_grid(cache: SplitCache, base: TrainConfig, lambdas_o, *, ckpt=None,
+                   device="cpu") -> dict:
+    """Fig. 6: orientation + posture with Eq. 1 weights, lambda_P = 1 - lambda_O."""
+    out = {}
+    for lo in tqdm(lambdas_o, desc="dual-task grid"):
+        w = eq2_weights(lo, 1 - lo, 0.0)
+        cfg = replace(base, tasks=("posture", "orientation"),
+                      weights=(("posture", w["posture"]), ("orientation", w["orientation"])))
+        _, m = run_one(cfg, cache, ckpt, device)
+        out[f"{lo:g}"] = {"orientation_mae_deg": m["orientation_mae_deg"],
+                          "posture_bacc": m["posture_bacc"]}
+    return out
+
+
+def triple_task_grid(cache: SplitCache, base: TrainConfig, pairs, lambdas_i, *, ckpt=None,
+                     device="cpu"):
+    """Fig. 8: Eq. 2 for the given (lambda_O, lambda_P) pairs and lambda_I values.
+
+    Returns ({"lo/lp/li": test metrics}, {same key: val metrics}, {key: TrainResult}).
+    """
+    test, val, results = {}, {}, {}
+    for (lo, lp) in pairs:
+        for li in tqdm(lambdas_i, desc=f"triple-task lambda_O={lo:g}"):
+            w = eq2_weights(lo, lp, li)
+            cfg = replace(base, tasks=TASKS, weights=tuple((t, w[t]) for t in TASKS))
+            res, m = run_one(cfg, cache, ckpt, device)
+            key = f"{lo:g}/{lp:g}/{li:g}"
+            test[key], val[key], results[key] = m, res.val, res
+    return test, val, results
+
+
+def pick_by_val_ranks(val: dict) -> str:
+    """The run key whose validation metrics have the best sum of per-task ranks."""
+    keys = list(val)
+    return keys[rank_sum_epoch([{f"val_{k}": v for k, v in val[key].items()} for key in keys])]
+
+
+def weighting_comparison(cache: SplitCache, base: TrainConfig, methods: dict, *, ckpt=None,
+                         device="cpu") -> tuple[dict, dict]:
+    """Section V-C: automatic weightings.
+
+    Returns ({method: test metrics}, {method: task weights per epoch}).
+    """
+    out, weights = {}, {}
+    for name, hyper in tqdm(methods.items(), desc="automatic weighting"):
+        cfg = replace(base, tasks=TASKS, weighting=name, weights=None,
+                      hyper=tuple(sorted(hyper.items())))
+        try:
+            res, m = run_one(cfg, cache, ckpt, device)
+        except FloatingPointError as exc:  # the paper saw GradNorm's loss diverge
+            out[name] = {"diverged": True, "error": str(exc)}
+            weights[name] = []
+            continue
+        out[name] = {**m, "diverged": False}
+        weights[name] = [[h.get(f"weight_{i}", float("nan")) for i in range(len(TASKS))]
+                         for h in res.history]
+    return out, weights
+
+
+def best_epoch_rule(result: TrainResult, test_data, device="cpu") -> dict:
+    """Section V-C: test metrics at the rank-sum epoch against each task's own best epoch."""
+    rows = {"rank_sum": rank_sum_epoch(result.history)}
+    for t in TASKS:
+        rows[f"best_{t}"] = own_best_epoch(result.history, t)
+    out = {}
+    for name, ep in rows.items():
+        m = epoch_model(result, ep).to(device)
+        out[name] = {"epoch": ep, **task_metrics(predict(m, test_data, device), test_data,
+                                                 result.threshold)}
+    return out

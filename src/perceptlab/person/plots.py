@@ -1,0 +1,144 @@
+"""Figures of notebook 04, in the style of paper 000's Figures 1, 2, 3, 6, 8 and 9."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .nicr import POSTURE_CLASSES
+
+POSTURE_COLORS = {0: "tab:red", 1: "tab:blue", 2: "tab:green", -1: "tab:gray"}
+
+
+def patch_gallery(records, n: int = 12, rng=None):
+    """Background-free depth patches with their labels (cf. Fig. 3)."""
+    rng = rng or np.random.default_rng(0)
+    pick = rng.choice(len(records), min(n, len(records)), replace=False)
+    fig, axes = plt.subplots(1, len(pick), figsize=(1.4 * len(pick), 3.2))
+    for ax, i in zip(np.atleast_1d(axes), pick):
+        r = records[i]
+        ax.imshow(np.where(r.mask, r.depth_mm, 0), cmap="viridis")
+        lab = "non-person" if not r.is_person else (
+            POSTURE_CLASSES[r.posture] if r.posture >= 0 else "no posture")
+        if r.orientation_deg == r.orientation_deg:
+            lab += f"\n{r.orientation_deg:.0f} deg"
+        ax.set_title(lab, fontsize=7)
+        ax.axis("off")
+    fig.tight_layout()
+    return fig
+
+
+def data_statistics(counts: dict, distances: dict):
+    """Patches per task and split (Fig. 2 left) and the distance distribution (right)."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.2))
+    splits = list(next(iter(counts.values())))
+    x = np.arange(len(counts))
+    for k, s in enumerate(splits):
+        a.bar(x + 0.25 * k, [counts[t][s] for t in counts], 0.25, label=s)
+    a.set_xticks(x + 0.25, list(counts))
+    a.set_ylabel("patches")
+    a.legend()
+    for name, d in distances.items():
+        b.hist(d, bins=np.arange(0, 11, 0.5), alpha=0.6, label=name)
+    b.set_xlabel("mean patch distance [m]")
+    b.set_ylabel("patches")
+    b.legend()
+    fig.tight_layout()
+    return fig
+
+
+def proposals_figure(frame, proposals, labels, posture_of=None):
+    """A frame with its region proposals; person boxes coloured by posture (cf. Fig. 1)."""
+    fig, ax = plt.subplots(figsize=(6, 5))
+    ax.imshow(frame.depth, cmap="gray", vmin=0, vmax=10)
+    for i, (p, lab) in enumerate(zip(proposals, labels)):
+        x0, y0, x1, y1 = p.box
+        color = POSTURE_COLORS.get(posture_of[i] if posture_of is not None else -1) if lab else "w"
+        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color=color, lw=1.5,
+                                   ls="-" if lab else "--"))
+    ax.set_title("region proposals (solid: person, dashed: non-person)")
+    ax.axis("off")
+    return fig
+
+
+def dual_grid_figure(grid: dict, single_o: float, single_p: float):
+    """Orientation MAE and posture bAcc over lambda_O, with the single-task lines (Fig. 6)."""
+    lo = [float(k) for k in grid]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
+    a.plot(lo, [grid[k]["orientation_mae_deg"] for k in grid], "o-")
+    a.axhline(single_o, color="k", ls="--", label="single-task")
+    a.set_xlabel("lambda_O")
+    a.set_ylabel("orientation MAE [deg]")
+    a.legend()
+    b.plot(lo, [grid[k]["posture_bacc"] for k in grid], "o-", color="tab:green")
+    b.axhline(single_p, color="k", ls="--", label="single-task")
+    b.set_xlabel("lambda_O (lambda_P = 1 - lambda_O)")
+    b.set_ylabel("posture bAcc")
+    b.legend()
+    fig.tight_layout()
+    return fig
+
+
+def triple_vs_single_figure(single: dict, triple: dict):
+    """Per backbone, triple-task against single-task for the three metrics (cf. Fig. 8)."""
+    keys = [("orientation_mae_deg", "orientation MAE [deg]"), ("posture_bacc", "posture bAcc"),
+            ("person_f1", "person F1")]
+    names = list(triple)
+    x = np.arange(len(names))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    for ax, (k, label) in zip(axes, keys):
+        ax.bar(x - 0.2, [single.get(n, {}).get(k, np.nan) for n in names], 0.4, label="single")
+        ax.bar(x + 0.2, [triple[n].get(k, np.nan) for n in names], 0.4, label="triple")
+        ax.set_xticks(x, names, rotation=20, fontsize=7)
+        ax.set_ylabel(label)
+    axes[0].legend()
+    fig.tight_layout()
+    return fig
+
+
+def det_figure(curves: dict):
+    """Miss rate against false positives per frame, log-log (Fig. 9)."""
+    fig, ax = plt.subplots(figsize=(5, 4))
+    for name, c in curves.items():
+        f = np.maximum(c["fppf"], 1e-3)
+        ax.step(f, c["miss_rate"], where="post", label=name)
+    ax.set_xscale("log")
+    ax.set_xlabel("false positives per frame")
+    ax.set_ylabel("miss rate")
+    ax.set_ylim(0, 1.02)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def uncertainty_figure(spread, error, n_bins: int = 5):
+    """Dropout-sampling spread against the orientation error, scatter and binned means."""
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    ax.scatter(spread, error, s=6, alpha=0.5)
+    q = np.quantile(spread, np.linspace(0, 1, n_bins + 1))
+    mids, means = [], []
+    for lo, hi in zip(q[:-1], q[1:]):
+        sel = (spread >= lo) & (spread <= hi)
+        if sel.any():
+            mids.append(spread[sel].mean())
+            means.append(error[sel].mean())
+    ax.plot(mids, means, "ro-", label="binned mean")
+    ax.set_xlabel("predictive spread (circular std) [deg]")
+    ax.set_ylabel("absolute orientation error [deg]")
+    ax.legend()
+    return fig
+
+
+def weights_figure(weights: dict, tasks):
+    """Task weights per epoch of each automatic weighting method."""
+    fig, axes = plt.subplots(1, len(weights), figsize=(3.6 * len(weights), 3), squeeze=False)
+    for ax, (name, w) in zip(axes[0], weights.items()):
+        w = np.asarray(w, float)
+        for i, t in enumerate(tasks):
+            ax.plot(w[:, i] if w.size else [], "o-", label=t)
+        ax.set_title(name)
+        ax.set_xlabel("epoch")
+    axes[0][0].set_ylabel("task weight")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,161 @@
+"""Training of the person networks through :func:`perceptlab.train.fit` (section V-A).
+
+One :class:`TrainConfig` describes a run: backbone, active tasks, input size, epochs,
+optimizer (Adam, or SGD with momentum 0.9) and initial learning rate with polynomial
+decay after every batch, and the loss weighting, any :mod:`perceptlab.weighting` method
+("fixed" with Eq. 1 / Eq. 2 weights, "dwa", "uncertainty", "gradnorm", ...).
+Single-task runs keep the epoch best on their task's validation metric; multi-task runs
+keep the epoch with the best sum of per-task ranks (section V-C).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from perceptlab.train import fit
+from perceptlab.weighting import make_weighting, weighting_step_fn
+
+from .data import MixedLoader, subset, task_mask
+from .evaluation import TASK_METRIC, best_threshold, predict, rank_sum_epoch, task_metrics
+from .losses import task_losses
+from .models import TASKS, build_person_net
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. ``weights`` maps task -> lambda for method "fixed"; ``hyper``
+    holds the weighting method's own arguments (e.g. {"alpha": 1.5})."""
+
+    backbone: str = "donet"
+    tasks: tuple[str, ...] = TASKS
+    input_size: tuple[int, int] = (126, 48)
+    epochs: int = 5
+    batch_size: int = 64
+    optimizer: str = "adam"
+    lr: float = 1e-3
+    weighting: str = "fixed"
+    weights: tuple[tuple[str, float], ...] | None = None
+    hyper: tuple[tuple[str, float], ...] = ()
+    flip: bool = True
+    seed: int = 0
+    max_train: int | None = None  # cap on training samples (subsampled per group)
+
+    def key(self) -> str:
+        """A short hash naming the run's checkpoint folder (a changed run never resumes
+        from another one's checkpoint)."""
+        return hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:10]
+
+
+@dataclass
+class TrainResult:
+    config: TrainConfig
+    model: torch.nn.Module
+    history: list[dict]
+    best_epoch: int
+    threshold: float
+    checkpoint_dir: Path | None = None
+    val: dict = field(default_factory=dict)
+
+
+def _groups(data, tasks, max_train, rng):
+    """Index groups for MixedLoader: orientation part, other persons, non-persons; only
+    samples labelled for at least one active task."""
+    useful = torch.zeros(len(data["x"]), dtype=torch.bool)
+    for t in tasks:
+        useful |= task_mask(data, t)
+    ori = task_mask(data, "orientation")
+    person = data["person"] == 1
+    groups = [torch.nonzero(useful & g).ravel().numpy() for g in (ori, person & ~ori, ~person)]
+    if max_train is not None:
+        total = sum(len(g) for g in groups)
+        if total > max_train:
+            groups = [rng.choice(g, max(1, round(len(g) * max_train / total)), replace=False)
+                      if len(g) else g for g in groups]
+    return groups
+
+
+def make_optimizer(name: str, params, lr: float):
+    if name == "adam":
+        return torch.optim.Adam(params, lr=lr)
+    if name == "sgd":
+        return torch.optim.SGD(params, lr=lr, momentum=0.9)
+    raise ValueError(f"optimizer must be 'adam' or 'sgd', got {name!r}")
+
+
+def train_person_net(cfg: TrainConfig, train_data, val_data, *, checkpoint_root=None,
+                     device: str = "cpu", progress: bool = False) -> TrainResult:
+    """Train one network; returns it with the chosen epoch's weights loaded."""
+    tasks = tuple(cfg.tasks)
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)  # the same seed builds the same initial weights
+    model = build_person_net(cfg.backbone, tasks)
+    loader = MixedLoader(train_data, _groups(train_data, tasks, cfg.max_train, rng),
+                         cfg.batch_size, flip=cfg.flip, seed=cfg.seed)
+    hyper = dict(cfg.hyper)
+    if cfg.weighting == "fixed":
+        w = dict(cfg.weights or {t: 1.0 for t in tasks})
+        hyper["weights"] = [w[t] for t in tasks]
+    weighting = make_weighting(cfg.weighting, len(tasks), **hyper)
+    model.weighting = weighting  # its learnable weights and buffers checkpoint with the model
+    opt = make_optimizer(cfg.optimizer, model.parameters(), cfg.lr)
+    sched = torch.optim.lr_scheduler.PolynomialLR(opt, total_iters=cfg.epochs * len(loader),
+                                                  power=0.9)
+    step = weighting_step_fn(weighting,
+                             lambda m, b, dev: task_losses(m(b["x"].to(dev)), b, tasks),
+                             lambda m: m.shared_parameters())
+
+    def evaluate(m, val, dev):
+        return {f"val_{k}": v for k, v in task_metrics(predict(m, val, dev), val).items()}
+
+    if len(tasks) == 1:
+        key, mode = TASK_METRIC[tasks[0]]
+        select = (f"val_{key}", mode)
+    else:
+        select = rank_sum_epoch
+    ckpt = Path(checkpoint_root) / cfg.key() if checkpoint_root is not None else None
+    res = fit(model, loader, loss_fn=None, optimizer=opt, epochs=cfg.epochs, val_loader=val_data,
+              evaluate=evaluate, scheduler=sched, scheduler_interval="batch", select=select,
+              checkpoint_dir=ckpt, seed=cfg.seed, device=device, progress=progress, step_fn=step,
+              desc=f"{cfg.backbone} {'+'.join(tasks)}")
+    thr = 0.5
+    if "person" in tasks:
+        val_pred = predict(res.model, val_data, device)
+        thr = best_threshold(val_pred["person_prob"], val_data["person"].numpy())
+    val = {k[4:]: v for k, v in res.history[res.best_epoch].items() if k.startswith("val_")}
+    return TrainResult(cfg, res.model, res.history, res.best_epoch, thr, ckpt, val)
+
+
+def split_metrics(result: TrainResult, test_data, device: str = "cpu") -> dict[str, float]:
+    """The three metrics on the test split, person F1 at the validation threshold."""
+    return task_metrics(predict(result.model, test_data, device), test_data, result.threshold)
+
+
+def epoch_model(result: TrainResult, epoch: int):
+    """The network as it was after ``epoch`` (needs the run's checkpoint folder)."""
+    if result.checkpoint_dir is None:
+        raise ValueError("epoch_model: the run kept no checkpoints (checkpoint_root=None)")
+    path = result.checkpoint_dir / f"epoch_{epoch:04d}.pt"
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no weights for epoch {epoch} (single-task runs keep "
+                                "only the best epoch)")
+    state = torch.load(path, map_location="cpu", weights_only=True)["model"]
+    m = build_person_net(result.config.backbone, tuple(result.config.tasks))
+    m.weighting = make_weighting("equal", len(result.config.tasks))
+    m.load_state_dict({k: v for k, v in state.items() if not k.startswith("weighting.")},
+                      strict=False)
+    return m
+
+
+def data_subset(data, which: str):
+    """Part of a split: "orientation" (orientation dataset), "multitask", or "all"."""
+    if which == "all":
+        return data
+    ori = task_mask(data, "orientation")
+    idx = torch.nonzero(ori if which == "orientation" else ~ori).ravel()
+    return subset(data, idx)

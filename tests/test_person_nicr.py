@@ -1,0 +1,156 @@
+"""NICR layout writers/readers: round trip and bad input named by file and line."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from perceptlab.person import nicr
+
+
+def _mt(tmp_path, cls="standing", shape=(6, 4)):
+    depth = (np.arange(np.prod(shape), dtype=np.uint16).reshape(shape) + 1000)
+    mask = np.zeros(shape, bool)
+    mask[1:-1, 1:-1] = True
+    nicr.write_multitask_sample(tmp_path, "train", "person-standing", "p3_tape-x", "00001_1",
+                                depth, mask, (10, 20, 10 + shape[1], 20 + shape[0]), cls)
+    base = tmp_path / "train" / "person-standing"
+    jp = base / "json" / "p3_tape-x" / "00001_1.json"
+    return depth, mask, jp, base / "instances" / "p3_tape-x"
+
+
+def _or(tmp_path, degree=45.0):
+    depth = np.full((5, 3), 2500, np.uint16)
+    mask = np.ones((5, 3), bool)
+    nicr.write_orientation_sample(tmp_path, "train", 7, "p7-s-Kinect1-1-Take1", depth, mask,
+                                  (2, 4, 5, 9), degree)
+    return tmp_path / "training" / "json" / "p7" / "p7-s-Kinect1-1-Take1.json"
+
+
+def test_multitask_round_trip(tmp_path):
+    depth, mask, _, _ = _mt(tmp_path)
+    (rec,) = nicr.load_multitask(tmp_path, "train")
+    assert np.array_equal(rec.depth_mm, depth) and np.array_equal(rec.mask, mask)
+    assert (rec.is_person, rec.posture, rec.person_id) == (1, 0, "p3")
+    assert np.isnan(rec.orientation_deg)
+
+
+@pytest.mark.parametrize("cls,person,posture", [("sitting", 1, 2), ("other", 1, -1),
+                                                ("negative", 0, -1)])
+def test_multitask_classes(tmp_path, cls, person, posture):
+    _mt(tmp_path, cls)
+    (rec,) = nicr.load_multitask(tmp_path, "train")
+    assert (rec.is_person, rec.posture) == (person, posture)
+
+
+def test_orientation_round_trip_and_full_image_fallback(tmp_path):
+    jp = _or(tmp_path, 359.5)
+    (rec,) = nicr.load_orientation(tmp_path, "train")
+    assert rec.orientation_deg == pytest.approx(359.5)
+    assert rec.posture == 0 and rec.person_id == "p7"
+    # without patch files the loader crops the full image with the ROI
+    patches = tmp_path / "training" / "small_patches" / "p7"
+    full = tmp_path / "training" / "small" / "p7"
+    full.mkdir(parents=True)
+    img = np.zeros((20, 10), np.uint16)
+    img[4:9, 2:5] = 1234
+    nicr.write_depth_pgm(full / f"{jp.stem}_Depth.pgm", img)
+    nicr.write_mask_png(full / f"{jp.stem}_Mask.png", img > 0)
+    for f in patches.iterdir():
+        f.unlink()
+    (rec,) = nicr.load_orientation(tmp_path, "train")
+    assert rec.depth_mm.shape == (5, 3) and (rec.depth_mm == 1234).all() and rec.mask.all()
+
+
+def test_invalid_json_names_file_and_line(tmp_path):
+    _, _, jp, _ = _mt(tmp_path)
+    jp.write_text('{\n  "Class": "standing",\n  "ROI_X": 10,,\n}')
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 3"):
+        nicr.load_multitask(tmp_path, "train")
+
+
+def test_unknown_class_names_file_and_line(tmp_path):
+    _, _, jp, _ = _mt(tmp_path)
+    obj = json.loads(jp.read_text())
+    obj["Class"] = "jumping"
+    jp.write_text(json.dumps(obj, indent=2))
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 2: unknown Class"):
+        nicr.load_multitask(tmp_path, "train")
+
+
+def test_orientation_outside_range_names_file_and_line(tmp_path):
+    jp = _or(tmp_path)
+    obj = json.loads(jp.read_text())
+    obj["Degree"] = 360.0
+    jp.write_text(json.dumps(obj, indent=2))
+    msg = rf"{jp.name}, line 2: Degree 360.0 is outside"
+    with pytest.raises(nicr.DatasetFormatError, match=msg):
+        nicr.load_orientation(tmp_path, "train")
+
+
+def test_mismatched_patch_and_json(tmp_path):
+    _, _, jp, inst = _mt(tmp_path)
+    nicr.write_depth_pgm(inst / "00001_1_Depth.pgm", np.zeros((7, 4), np.uint16))
+    msg = r"00001_1_Depth.pgm: depth patch is \(7, 4\)"
+    with pytest.raises(nicr.DatasetFormatError, match=msg):
+        nicr.load_multitask(tmp_path, "train")
+
+
+def test_roi_outside_mask(tmp_path):
+    _, _, jp, _ = _mt(tmp_path)
+    obj = json.loads(jp.read_text())
+    obj["ROI_X"] = 600
+    jp.write_text(json.dumps(obj, indent=2))
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 3: ROI"):
+        nicr.load_multitask(tmp_path, "train")
+
+
+def test_unreadable_and_missing_images(tmp_path):
+    _, _, _, inst = _mt(tmp_path)
+    (inst / "00001_1_Depth.pgm").write_bytes(b"not a pgm")
+    with pytest.raises(nicr.DatasetFormatError, match="00001_1_Depth.pgm: not a readable"):
+        nicr.load_multitask(tmp_path, "train")
+    (inst / "00001_1_Depth.pgm").unlink()
+    with pytest.raises(nicr.DatasetFormatError, match="00001_1_Depth.pgm: depth file is missing"):
+        nicr.load_multitask(tmp_path, "train")
+    _mt(tmp_path)
+    (inst / "00001_1_Mask.png").unlink()
+    with pytest.raises(nicr.DatasetFormatError, match="00001_1_Mask.png: mask file is missing"):
+        nicr.load_multitask(tmp_path, "train")
+
+
+def test_8bit_depth_rejected(tmp_path):
+    import cv2
+
+    _, _, _, inst = _mt(tmp_path)
+    cv2.imwrite(str(inst / "00001_1_Depth.pgm"), np.zeros((6, 4), np.uint8))
+    with pytest.raises(nicr.DatasetFormatError, match="must be 16-bit"):
+        nicr.load_multitask(tmp_path, "train")
+
+
+def test_bad_split_and_missing_folder(tmp_path):
+    with pytest.raises(ValueError, match="split must be one of"):
+        nicr.load_multitask(tmp_path, "training")
+    with pytest.raises(nicr.DatasetFormatError, match="split folder is missing"):
+        nicr.load_multitask(tmp_path, "train")
+    with pytest.raises(nicr.DatasetFormatError, match="neither"):
+        nicr.load_all(tmp_path, "train")
+
+
+def test_stubs_load_and_split_by_identity():
+    from conftest import ROOT
+
+    root = ROOT / "data_stubs" / "person"
+    ids = {}
+    for split in ("train", "valid", "test"):
+        recs = nicr.load_all(root, split)
+        assert any(r.dataset == "orientation" for r in recs)
+        assert {0, 1, 2} <= {r.posture for r in recs}
+        assert any(r.is_person == 0 for r in recs)
+        ids[split] = {r.person_id for r in recs if r.is_person}
+        cats = {r.category for r in recs if not r.is_person}
+        assert cats, split
+    assert not (ids["train"] & ids["valid"]) and not (ids["train"] & ids["test"])
+    assert not (ids["valid"] & ids["test"])

@@ -1,0 +1,156 @@
+"""Batching, training through perceptlab.train.fit, epoch choice, uncertainty, the twin."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from perceptlab.person.data import MixedLoader
+from perceptlab.person.evaluation import (
+    best_threshold,
+    detection_curve,
+    dropout_sampling,
+    own_best_epoch,
+    rank_sum_epoch,
+)
+from perceptlab.person.training import TrainConfig, epoch_model, split_metrics, train_person_net
+
+
+def _data(n=24, seed=0, size=(32, 32)):
+    """Learnable toy patches: persons are tall blobs, posture sets the blob's height,
+    orientation shifts a bright column; a third of the persons are orientation samples."""
+    g = torch.Generator().manual_seed(seed)
+    x = torch.zeros(n, 1, *size)
+    person = torch.tensor([1 if i % 3 else 0 for i in range(n)])
+    posture = torch.where(person == 1, torch.arange(n) % 3, -1)
+    ori = torch.full((n,), float("nan"))
+    for i in range(n):
+        h = size[0] // (2 + int(posture[i].clamp(min=0))) if person[i] else size[0] // 4
+        x[i, 0, -h:, 8:24] = 0.3
+        if i % 3 == 1:
+            ori[i] = float(torch.rand(1, generator=g) * 360)
+            x[i, 0, -h:, 8 + int(ori[i] / 360 * 15)] = 0.6
+    return {"x": x, "person": person, "posture": posture, "orientation": ori}
+
+
+def test_mixed_loader_puts_every_group_in_every_batch():
+    d = _data(30)
+    d["x"] = torch.arange(30, dtype=torch.float32).view(30, 1, 1, 1).expand(30, 1, 2, 2).clone()
+    groups = [np.arange(0, 20), np.arange(20, 27), np.arange(27, 30)]
+    loader = MixedLoader(d, groups, batch_size=8, seed=1, flip=False)
+    assert len(loader) == 4 and loader.quota.sum() == 8 and (loader.quota >= 1).all()
+    seen = set()
+    for b in loader:
+        idx = b["x"][:, 0, 0, 0].long().tolist()
+        assert len(idx) == 8 and all(any(i in g for i in idx) for g in groups)
+        seen |= set(idx)
+    assert set(range(20)) <= seen  # the largest group is covered once per epoch
+    first = [b["x"] for b in MixedLoader(d, groups, 8, seed=3)]
+    again = [b["x"] for b in MixedLoader(d, groups, 8, seed=3)]
+    assert all(torch.equal(a, b) for a, b in zip(first, again))
+    with pytest.raises(ValueError, match="batch_size"):
+        MixedLoader(d, groups, batch_size=2)
+
+
+def _cfg(**kw):
+    base = dict(backbone="mobilenet_v2_0.25", input_size=(32, 32), epochs=3, batch_size=8,
+                lr=3e-3, seed=0)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_same_seed_same_metrics_and_resume(tmp_path):
+    d = _data()
+    a = train_person_net(_cfg(), d, d)
+    b = train_person_net(_cfg(), d, d)
+    assert [h["val_person_f1"] for h in a.history] == [h["val_person_f1"] for h in b.history]
+    assert split_metrics(a, d) == split_metrics(b, d)
+    c = train_person_net(_cfg(seed=1), d, d)
+    assert [h["train_loss"] for h in c.history] != [h["train_loss"] for h in a.history]
+    # with checkpoints a finished run is picked up again instead of retrained
+    r1 = train_person_net(_cfg(), d, d, checkpoint_root=tmp_path)
+    r2 = train_person_net(_cfg(), d, d, checkpoint_root=tmp_path)
+    assert r1.history[-1]["train_loss"] == r2.history[-1]["train_loss"]
+    assert r1.checkpoint_dir == r2.checkpoint_dir and r1.checkpoint_dir.name == _cfg().key()
+    m = epoch_model(r1, 0)
+    assert set(m(d["x"][:2])) == {"person", "posture", "orientation"}
+
+
+def test_training_learns_the_toy_task_and_logs_weights():
+    d = _data(36)
+    r = train_person_net(_cfg(epochs=6, weights=(("person", 0.4), ("posture", 0.3),
+                                                 ("orientation", 0.3))), d, d)
+    assert r.val["person_f1"] > 0.8
+    assert r.history[0]["weight_0"] == pytest.approx(0.4)
+    assert r.best_epoch == rank_sum_epoch(r.history)
+
+
+@pytest.mark.parametrize("method,hyper", [("dwa", (("T", 2.0),)), ("uncertainty", ()),
+                                          ("gradnorm", (("alpha", 1.5),))])
+def test_automatic_weightings_train(method, hyper):
+    r = train_person_net(_cfg(epochs=3, weighting=method, hyper=hyper), _data(), _data())
+    w = np.array([[h[f"weight_{i}"] for i in range(3)] for h in r.history])
+    assert np.isfinite(w).all()
+    if method == "dwa":  # equal weights for two epochs, then the loss ratios move them
+        assert np.allclose(w[:2], 1.0) and not np.allclose(w[2], 1.0)
+
+
+def test_single_task_selects_its_own_metric():
+    r = train_person_net(_cfg(tasks=("orientation",), epochs=2), _data(), _data())
+    assert set(r.val) == {"orientation_mae_deg"}
+    assert r.best_epoch == own_best_epoch(r.history, "orientation")
+
+
+def test_rank_sum_epoch_known_answer():
+    hist = [{"val_orientation_mae_deg": 10, "val_posture_bacc": 0.9, "val_person_f1": 0.5},
+            {"val_orientation_mae_deg": 12, "val_posture_bacc": 0.8, "val_person_f1": 0.9},
+            {"val_orientation_mae_deg": 11, "val_posture_bacc": 0.85, "val_person_f1": 0.8}]
+    # ranks O: 1 3 2, P: 1 3 2, I: 3 1 2 -> sums 5 7 6
+    assert rank_sum_epoch(hist) == 0
+    assert own_best_epoch(hist, "person") == 1 and own_best_epoch(hist, "orientation") == 0
+    with pytest.raises(ValueError, match="no validation metric"):
+        rank_sum_epoch([{"train_loss": 1.0}])
+
+
+def test_best_threshold_and_detection_curve():
+    prob = np.array([0.9, 0.8, 0.3, 0.2])
+    y = np.array([1, 1, 0, 1])
+    t = best_threshold(prob, y)
+    assert t == pytest.approx(0.2)  # all positive: F1 = 6/7 beats 0.8 at threshold 0.8
+    det = detection_curve([np.array([0.9, 0.2]), np.array([0.6])], [np.array([1, 0]),
+                                                                    np.array([0])], [2, 1])
+    assert det["miss_rate"][0] == pytest.approx(2 / 3)  # one of three persons found
+    assert det["miss_rate_at_1_fppf"] == pytest.approx(2 / 3)
+
+
+def test_dropout_sampling_spread():
+    from perceptlab.person import build_person_net
+
+    torch.manual_seed(0)
+    net = build_person_net("mobilenet_v2_0.25")
+    x = torch.rand(4, 1, 32, 32)
+    a = dropout_sampling(net, x, n_samples=6, seed=1)
+    b = dropout_sampling(net, x, n_samples=6, seed=1)
+    assert np.array_equal(a["orientation_mean_deg"], b["orientation_mean_deg"])
+    assert (a["orientation_spread_deg"] > 0).all() and (a["person_std"] >= 0).all()
+    assert a["posture_mean"].shape == (4, 3) and not net.training
+    assert not any(m.training for m in net.modules())
+
+
+def test_twin_is_deterministic_and_splits_by_identity():
+    from perceptlab.person.scenes import PersonSpec
+    from perceptlab.person.twin import object_sample, person_sample, split_identities
+    from perceptlab.sim.body import BodyShape
+
+    spec = PersonSpec(3, BodyShape(1.7, 1.1), "squatting", (5.0, 0.5), 120.0)
+    a = person_sample(spec, np.random.default_rng(5), occlude=True)
+    b = person_sample(spec, np.random.default_rng(5), occlude=True)
+    assert np.array_equal(a.depth_mm, b.depth_mm) and a.box == b.box
+    assert a.identity == "p3" and a.depth_mm.dtype == np.uint16
+    o = object_sample("cart", "supermarket", np.random.default_rng(2))
+    assert not o.is_person and o.posture is None and o.mask.any()
+    s = split_identities(range(10), rng=np.random.default_rng(0))
+    assert set(s.values()) == {"train", "valid", "test"} and len(s) == 10
+    with pytest.raises(ValueError, match="at least 3"):
+        split_identities(range(2))
