@@ -177,12 +177,18 @@ def test_pipeline_same_seed_same_metrics_and_learns():
               train_cfg={"epochs": 4, "batch_size": 16, "optimizer": "adam"}, seed=5)
     r1 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, **kw)
     r2 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, **kw)
+    r3 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, stacking="holdout", **kw)
     for m in ("single", "ensemble_a", "ensemble_b"):
         assert r1[m]["score"]["rmse"] == r2[m]["score"]["rmse"]
         assert np.isfinite(r1[m]["score"]["rmse"])
     assert r1["best_model"] in ("single", "ensemble_a", "ensemble_b")
     assert r1["n_train"] == 48 and r1["n_val"] == 8 and r1["grid"] == (4, 4)
     assert 0 < r1["lsa"].retained_energy <= 1
+    # holdout stacking: the combined model is untouched, the ensemble changes
+    assert r3["single"]["score"]["rmse"] == r1["single"]["score"]["rmse"]
+    assert r3["ensemble_b"]["score"]["rmse"] != r1["ensemble_b"]["score"]["rmse"]
+    with pytest.raises(ValueError, match="stacking"):
+        run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, stacking="oof", **kw)
 
 
 @pytest.mark.parametrize("optimizer", ["adam", "adadelta"])

@@ -70,10 +70,14 @@ def load_images(paths, size: int) -> torch.Tensor:
 
 
 def cache_key(paths, weights: str, size: int) -> str:
-    """SHA-256 over the image list (names and contents), the weights label and the size."""
+    """SHA-256 over the image list (names and contents), the weights label and the size.
+
+    A name is the path's last three parts (``vgaImgs/01_02/01_02_00000007.png``), so the
+    same images under another data folder share the cache.
+    """
     h = hashlib.sha256(f"{weights}|{size}".encode())
     for p in paths:
-        h.update(str(p).encode())
+        h.update("/".join(Path(p).parts[-3:]).encode())
         h.update(hashlib.sha256(Path(p).read_bytes()).digest())
     return h.hexdigest()[:20]
 

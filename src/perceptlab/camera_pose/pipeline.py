@@ -49,24 +49,30 @@ def _standardise(train, *others):
 def run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, *, n_components: int,
             combined_sweep, agent_sweep, relation_cfg: dict, train_cfg: dict, seed: int = 0,
             val_frac: float = 0.15, checkpoint_root=None, data_tag: str = "",
-            progress: bool = False, threads: int | None = 1) -> dict:
+            progress: bool = False, threads: int | None = 1, stacking: str = "in_sample") -> dict:
     """Train and score every model of one training set.
 
     F_* (N, 4096) fc7 features, y_* (N, 7) physical pose targets, d_* (N,) domain labels
     ('indoor'/'outdoor'), loc_te (N_test,) location labels. ``combined_sweep`` /
     ``agent_sweep``: lists of keyword dicts for CombinedDomainModel / DomainSpecificAgent;
-    ``train_cfg``: epochs, batch_size, optimizer. Returns LSA, per-config and per-model
+    ``train_cfg``: epochs, batch_size, optimizer. ``stacking``: ``"in_sample"`` (the paper's
+    reading: agents and relationship agent learn from the same images, so the relationship
+    agent sees the agents' over-confident training-set outputs) or ``"holdout"`` (each
+    domain's training images are halved: the agents learn from one half, the relationship
+    agent from the agents' outputs on the other half). Returns LSA, per-config and per-model
     scores (see :func:`experiment.score`) and the best model's name.
     """
     with torch_threads(threads):
         return _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components,
                         combined_sweep, agent_sweep, relation_cfg, train_cfg, seed, val_frac,
-                        checkpoint_root, data_tag, progress)
+                        checkpoint_root, data_tag, progress, stacking)
 
 
 def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, combined_sweep,
              agent_sweep, relation_cfg, train_cfg, seed, val_frac, checkpoint_root, data_tag,
-             progress):
+             progress, stacking):
+    if stacking not in ("in_sample", "holdout"):
+        raise ValueError(f"stacking must be 'in_sample' or 'holdout', got {stacking!r}")
     d_tr, d_te = np.asarray(d_tr), np.asarray(d_te)
     rng = np.random.default_rng(seed)
     val = split_validation(d_tr, val_frac, rng)
@@ -77,6 +83,13 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
     scaler = TargetScaler().fit(y_tr[fit_])
     s_fit, s_val, s_te = (scaler.transform(y) for y in (y_tr[fit_], y_tr[val], y_te))
     tag = dict(set=name, data=data_tag, k=n_components, **train_cfg)
+    # rows of the fit part the agents learn from; the relationship agent learns from `rel`
+    if stacking == "holdout":
+        agent_rows = split_validation(d_tr[fit_], 0.5, np.random.default_rng(seed + 7))
+        rel_rows = ~agent_rows
+        tag["stacking"] = stacking
+    else:
+        agent_rows = rel_rows = np.ones(int(fit_.sum()), bool)
 
     def train(model_cls, args, X, y, Xv, yv, label, cfg):
         torch.manual_seed(seed)  # the initial weights depend on the seed only
@@ -89,6 +102,7 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
         return score(s_te, pred_std, y_te, scaler.inverse(pred_std), d_te, loc_te)
 
     res = {"lsa": lsa, "grid": grid, "n_train": int(len(y_tr)), "n_val": int(val.sum()),
+           "stacking": stacking,
            "combined": [], "agents": {}}
     # --- combined-domain single model (section 2.1.1), one run per configuration
     best_val = np.inf
@@ -103,7 +117,7 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
     # --- domain-specific agents (section 2.1.2), each on its own domain only
     agents = {}
     for dom in DOMAINS:
-        m_fit, m_val = d_tr[fit_] == dom, d_tr[val] == dom
+        m_fit, m_val = (d_tr[fit_] == dom) & agent_rows, d_tr[val] == dom
         dscale = TargetScaler().fit(y_tr[fit_][m_fit])
         best = None
         for cfg in agent_sweep:
@@ -117,13 +131,13 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
         res["agents"][dom] = {"config": best[2], "name": config_name(best[2]), "val_rmse": best[0]}
     # --- domain-relationship agent on Methods A and B
     feats = {k: [_agent_features(agents[d], X) for d in DOMAINS]
-             for k, X in (("fit", X_fit), ("val", X_val), ("test", X_te))}
+             for k, X in (("fit", X_fit[rel_rows]), ("val", X_val), ("test", X_te))}
     for method, arrange, idx in (("ensemble_a", arrange_method_a, 0),
                                  ("ensemble_b", arrange_method_b, 1)):
         A = [arrange([f[idx] for f in feats[k]]).numpy() for k in ("fit", "val", "test")]
         A_fit, A_val, A_te = _standardise(*A)
-        r = train(DomainRelationshipAgent, (len(DOMAINS), A_fit.shape[2]), A_fit, s_fit, A_val,
-                  s_val, method, relation_cfg)
+        r = train(DomainRelationshipAgent, (len(DOMAINS), A_fit.shape[2]), A_fit,
+                  s_fit[rel_rows], A_val, s_val, method, relation_cfg)
         res[method] = {"val_rmse": r.history[r.best_epoch]["val_rmse"],
                        "best_epoch": r.best_epoch, "score": scored(predict(r.model, A_te))}
     vals = {"single": res["single"]["val_rmse"], "ensemble_a": res["ensemble_a"]["val_rmse"],
