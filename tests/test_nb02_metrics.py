@@ -35,3 +35,15 @@ def test_nb02(notebook_metrics):
     claim = claims["the deep CNN beats the classical and recurrent baselines in correlation"]
     assert claim["reproduced"] is None  # stub data proves nothing either way
     assert "SqueezeNet" in claim["evidence"]
+
+
+@pytest.mark.notebook
+@pytest.mark.parametrize("param,value", [("n_bins", 200), ("reduction", "resize")])
+def test_nb02_bad_parameter_fails_at_once_naming_it(tmp_path, param, value):
+    from conftest import execute_notebook
+
+    with pytest.raises(pytest.fail.Exception, match=f"'{param}'") as info:
+        execute_notebook("02_squeezenet_odometry_error", tmp_path, **{param: value})
+    # cell 1 sets the defaults, 2 is papermill's injected parameters, 3 checks them at once
+    assert "failed in cell 3:" in str(info.value)
+    assert not (tmp_path / "metrics.json").exists()
