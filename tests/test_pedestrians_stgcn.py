@@ -6,14 +6,24 @@ import torch
 from perceptlab.pedestrians.stgcn import FULL_CHANNELS, STGCN, GraphConv, STGCNBlock
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Small models on a shared machine: one thread is far faster than two waiting ones."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+
 def test_full_stack_is_the_ten_blocks_of_the_issue():
     m = STGCN(6)
     assert [b.gcn.out_channels for b in m.blocks] == [64, 64, 64, 64, 128, 128, 128, 256, 256, 256]
     assert list(FULL_CHANNELS) == [b.gcn.out_channels for b in m.blocks]
     assert m.blocks[0].residual is None and m.blocks[1].residual is not None
     assert len(m.edge_importance) == 10 and all(p.requires_grad for p in m.edge_importance)
-    feats = m.eval().features(torch.randn(2, 3, 20, 18, 1))
-    assert feats.shape == (2, 1, 256)
+    feats = m.eval().features(torch.randn(1, 3, 8, 18, 1))
+    assert feats.shape == (1, 1, 256)
 
 
 def test_graph_conv_matches_an_explicit_sum():

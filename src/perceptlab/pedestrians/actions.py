@@ -111,18 +111,27 @@ def _evaluate(model, loader, device):
 
 def train_action_model(model: nn.Module, train: tuple, val: tuple, *, epochs: int,
                        lr: float = 0.05, batch_size: int = 16, weight_decay: float = 1e-4,
-                       checkpoint_dir=None, seed: int = 0, device: str = "cpu",
-                       progress: bool = True):
-    """Train ST-GCN with SGD + Nesterov momentum and a cosine schedule through
-    :func:`perceptlab.train.fit` (checkpoint and resume come with it); the epoch with the
-    best validation accuracy is kept. ``train``/``val`` are (X, y) arrays. -> FitResult."""
+                       optimizer: str = "sgd",
+                       grad_clip: float | None = 5.0, checkpoint_dir=None, seed: int = 0,
+                       device: str = "cpu", progress: bool = True):
+    """Train ST-GCN through :func:`perceptlab.train.fit` (checkpoint and resume come with
+    it) with ``optimizer`` "sgd" (Nesterov momentum 0.9, as Yan et al.) or "adam"
+    (AdamW, quicker to converge in a short run), a cosine schedule and gradient-norm
+    clipping at ``grad_clip``; the epoch with the best validation accuracy is kept.
+    ``train``/``val`` are (X, y) arrays. -> FitResult."""
     torch.manual_seed(seed)
-    opt = torch.optim.SGD(model.parameters(), lr=lr, momentum=0.9, nesterov=True,
-                          weight_decay=weight_decay)
+    if optimizer == "sgd":
+        opt = torch.optim.SGD(model.parameters(), lr=lr, momentum=0.9, nesterov=True,
+                              weight_decay=weight_decay)
+    elif optimizer == "adam":
+        opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
+    else:
+        raise ValueError(f"optimizer must be 'sgd' or 'adam', got {optimizer!r}")
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(epochs, 1))
     return fit(model, _loader(*train, batch_size, True, seed), loss_fn=_loss_fn, optimizer=opt,
                epochs=epochs, val_loader=_loader(*val, 64, False, seed), evaluate=_evaluate,
-               scheduler=sched, select=("val_accuracy", "max"), checkpoint_dir=checkpoint_dir,
+               scheduler=sched, select=("val_accuracy", "max"), grad_clip=grad_clip,
+               checkpoint_dir=checkpoint_dir,
                seed=seed, device=device, progress=progress, desc="ST-GCN")
 
 

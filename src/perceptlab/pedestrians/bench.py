@@ -3,7 +3,8 @@
 The thesis's experiment (sections 5.1, 5.5, Figure 5.8) on our pipeline, from keypoints
 on (no pose estimator here): ST-GCN per pedestrian, one forward pass each vs all in one
 batch, with head pose and distances, 20-frame tracks, random weights (speed does not
-depend on them), on the CPU with 2 threads.
+depend on them), on the CPU with one thread (on a shared machine two OpenMP threads ran
+ten times slower than one; set ``threads`` for an idle one).
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ from perceptlab.profiling import measure_latency
 from .pipeline import build_frame, build_models, run_pipeline
 
 
-def run(quick: bool = False) -> dict:
-    out: dict = {"threads": 2, "track_frames": 20}
+def run(quick: bool = False, threads: int = 1) -> dict:
+    out: dict = {"threads": threads, "track_frames": 20}
     for size in ("full", "tiny"):
         models = build_models(tiny=size == "tiny", seed=0)
         for n in (1, 5, 9):
@@ -22,7 +23,7 @@ def run(quick: bool = False) -> dict:
             for batched in (False, True):
                 lat = measure_latency(lambda f=frame, i=ids, b=batched, m=models: run_pipeline(
                     f, m, batched=b, ids=i), warmup=1, repeats=3 if quick else 10,
-                    threads=2)
+                    threads=threads)
                 key = f"{size}_{n}_pedestrians_{'batched' if batched else 'one_by_one'}"
                 out[f"{key}_fps"] = round(1e3 / lat["median_ms"], 2)
                 out[f"{key}_median_ms"] = round(lat["median_ms"], 2)

@@ -4,7 +4,7 @@
 action and 4 scenes of 3-4 pedestrians, 20 frames each (about 1.2 MB), in the on-disk
 form described in :mod:`perceptlab.pedestrians.data`. Deterministic for a given seed.
 ``FULL_CONFIG`` is the twin notebook 07 generates into data/pedestrians on profile full
-(25 + 8 clips per action, 30 scenes of 2-5 pedestrians), bounded so that the full
+(20 + 8 clips per action, 24 scenes of 2-5 pedestrians), bounded so that the full
 10-block ST-GCN trains in a few minutes on two CPU cores.
 """
 
@@ -16,7 +16,7 @@ from .data import generate_twin, write_dataset
 
 TINY_CONFIG = {"version": 1, "per_action": {"train": 6, "val": 2}, "n_scenes": 4,
                "people": [3, 4], "n_frames": 20}
-FULL_CONFIG = {"version": 1, "per_action": {"train": 25, "val": 8}, "n_scenes": 30,
+FULL_CONFIG = {"version": 1, "per_action": {"train": 20, "val": 8}, "n_scenes": 24,
                "people": [2, 5], "n_frames": 20}
 
 
