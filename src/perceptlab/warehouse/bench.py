@@ -53,4 +53,5 @@ def run(quick: bool = False) -> dict:
             "median_ms"
         ]
     out["input"] = "160x120 network input, batch 1, CPU"
+    out["threads"] = torch.get_num_threads()
     return out

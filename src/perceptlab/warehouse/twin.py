@@ -114,6 +114,7 @@ def render_frame(rng: np.random.Generator, camera: PinholeCamera) -> dict:
         )
         if not np.isfinite(dist):
             continue  # no LiDAR return on the person: annotation filtered out (section 3.2)
+        kp = np.column_stack([np.round(kp[:, :2], 2), np.round(kp[:, 2], 3)])  # as stored
         kd = validate_keypoint_depth(sn.quantize_depth(depth, DEPTH_SCALE) / DEPTH_SCALE, kp)
         people.append(
             {
@@ -204,7 +205,7 @@ def ensure_twin(
 ) -> Path:
     """Generate the full-scale twin into ``data_dir`` unless a matching one is cached there."""
     data_dir = Path(data_dir)
-    config = {"version": 1, "n_frames": n_frames, "seed": seed, "scale": scale}
+    config = {"version": 2, "n_frames": n_frames, "seed": seed, "scale": scale}
     cfg_path = data_dir / "twin_config.json"
     if cfg_path.exists() and json.loads(cfg_path.read_text()) == config:
         return data_dir
