@@ -131,3 +131,14 @@ def test_fusion_floor_points_land_on_the_floor():
     T = camera_pose(1.0, 0.0)
     cam_pt = (T[:3, :3] @ np.array([0.5, 3.0, 1.0]) + T[:3, 3])[None]
     np.testing.assert_allclose(people_on_map(cam_pt, 1.0, 0.0), [[0.5, 3.0]], atol=1e-9)
+
+
+def test_example_inputs_run_every_network():
+    nets = {"keypoints": KeypointNet(), "free_space": FreeSpaceNet(), "multi": MultiTaskNet()}
+    from perceptlab.warehouse.models import example_inputs
+
+    with torch.no_grad():
+        for name, net in nets.items():
+            net.eval()(*example_inputs(name, (64, 48)))
+    with pytest.raises(ValueError, match="name"):
+        example_inputs("pose")

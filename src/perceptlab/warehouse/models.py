@@ -202,3 +202,16 @@ def decode_heatmaps(logits: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
     x = x0[:, None] + (cell[..., 0] + 0.5) / Wh * (x1 - x0)[:, None]
     y = y0[:, None] + (cell[..., 1] + 0.5) / Hh * (y1 - y0)[:, None]
     return torch.stack([x, y, torch.sigmoid(logits[:, K:].amax((2, 3)))], -1)
+
+
+def example_inputs(name: str, net_size=(160, 120), n_people: int = 1) -> tuple:
+    """Positional inputs of one frame for timing a network (notebook 05, Table 4):
+    ``name`` in {"keypoints", "free_space", "multi"}; ``net_size`` = (w, h)."""
+    w, h = net_size
+    x = torch.rand(1, 3, h, w, generator=torch.Generator().manual_seed(0))
+    boxes = [torch.tensor([[0.3 * w, 0.2 * h, 0.45 * w, 0.8 * h]] * n_people)]
+    if name == "free_space":
+        return (x,)
+    if name in ("keypoints", "multi"):
+        return (x, boxes)
+    raise ValueError(f"name must be 'keypoints', 'free_space' or 'multi', got {name!r}")
