@@ -124,3 +124,19 @@ def test_occupancy_grid_and_blank_proxy():
     img = _texture(5)
     img[:, :80] = 230
     assert 0.4 < blank_fraction_from_image(img) < 0.75
+
+
+def test_features_of_flights_same_in_parallel():
+    from dataclasses import replace
+    from pathlib import Path
+
+    from perceptlab.fidelity import flight_dirs, load_sequence
+    from perceptlab.fidelity.pipeline import features_of_flights, prepare_flight
+
+    stub = Path(__file__).resolve().parents[1] / "data_stubs" / "fidelity"
+    fds = [prepare_flight(load_sequence(d)) for d in flight_dirs(stub)]
+    fds = [replace(fd, frame=fd.frame[:3]) for fd in fds]
+    serial = features_of_flights(fds, processes=1)
+    parallel = features_of_flights(fds, processes=2)
+    assert [x.shape for x in serial] == [(3, 99), (3, 99)]
+    assert all(np.array_equal(a, b) for a, b in zip(serial, parallel))

@@ -27,5 +27,5 @@ def test_nb01(notebook_metrics):
         assert m["blank_view_error_rate_ratio"] > 0
     paper = {r["quantity"]: r["paper"] for r in rec["table"]}
     assert paper["test relative RMSE (Eq. 3)"] == 6.356
-    assert paper["test correlation (Eq. 4)"] == 0.0279
+    assert paper["test correlation, Pearson r"] == 0.0279
     assert {c["claim"] for c in rec["claims"]} and all("evidence" in c for c in rec["claims"])

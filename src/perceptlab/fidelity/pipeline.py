@@ -9,10 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .features import blank_fraction_from_image, image_features
+from .features import FEATURE_NAMES, blank_fraction_from_image, image_features
 from .labels import ErrorRateLabels, error_rate_labels
 from .odometry import run_on_sequence
-from .tum import Sequence, Trajectory, associate, read_blank
+from .tum import Sequence, Trajectory, associate, load_sequence, read_blank
 
 
 @dataclass
@@ -64,6 +64,28 @@ def flight_features(fd: FlightData, progress: bool = False) -> np.ndarray:
         from tqdm.auto import tqdm
         it = tqdm(fd.frame, desc=f"features {fd.name}")
     return np.array([image_features(fd.seq.rgb(i)) for i in it])
+
+
+def _features_job(args) -> np.ndarray:
+    root, frames = args
+    seq = load_sequence(root, check_files=False)
+    return np.array([image_features(seq.rgb(i)) for i in frames]).reshape(-1, len(FEATURE_NAMES))
+
+
+def features_of_flights(fds, processes: int = 1, progress: bool = False) -> list[np.ndarray]:
+    """:func:`flight_features` of every flight, one flight per worker process when
+    ``processes`` > 1 (features are the slow step; the result does not depend on it)."""
+    if processes <= 1:
+        return [flight_features(fd, progress=progress) for fd in fds]
+    import multiprocessing as mp
+
+    jobs = [(str(fd.seq.root), fd.frame.tolist()) for fd in fds]
+    with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
+        it = pool.imap(_features_job, jobs)
+        if progress:
+            from tqdm.auto import tqdm
+            it = tqdm(it, total=len(jobs), desc="features (flights)")
+        return list(it)
 
 
 def blank_view_ratio(rate, blank, blank_min: float = 0.5, textured_max: float = 0.3) -> dict:
