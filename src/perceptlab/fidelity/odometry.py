@@ -2,12 +2,15 @@
 
 The Tango is closed; this stand-in fails for the reason a feature-based tracker fails:
 it needs corners. Per frame: ORB keypoints and descriptors (OpenCV), brute-force Hamming
-matching with Lowe's ratio test against the previous frame, the matched previous
-keypoints lifted to 3D with the previous frame's depth, and the current camera pose
-solved by PnP inside RANSAC. When too few inliers remain (a blank white sheet fills the
-view) or the step is implausible, a fallback propagates the pose: constant velocity (the
-last good inter-frame motion), optionally with the rotation from the gyroscope. Poses are
-reported in the odometry's own start frame (the first camera), unaligned, as Tango's are.
+matching with Lowe's ratio test against a previous frame (the current keyframe: the last
+frame at which tracking was re-anchored, so a hover does not integrate per-frame noise),
+the matched keypoints lifted to 3D with that frame's depth, and the current camera pose
+solved by PnP inside RANSAC (EPnP hypotheses, Levenberg-Marquardt refinement on the
+inliers). When too few inliers remain (a blank white sheet fills the view) or the step is
+implausible, a fallback propagates the pose: constant velocity (the last good inter-frame
+motion), optionally with the rotation from the gyroscope, and the next frame becomes the
+keyframe. Poses are reported in the odometry's own start frame (the first camera),
+unaligned, as Tango's are.
 """
 
 from __future__ import annotations
