@@ -1,4 +1,4 @@
-"""``make stubs`` for paper 003: a tiny twin (2 short flights at 128x96, 10 Hz) in the TUM layout.
+"""``make stubs`` for paper 003: a tiny twin (2 flights, 5.2 s, 128x96, 5 Hz), TUM layout.
 
 Written by the same generator as the full twin (:func:`perceptlab.fidelity.twin.generate_twin`),
 so the notebooks' loaders, labels and features run on it unchanged; only its size differs.
@@ -12,8 +12,8 @@ from .twin import TwinConfig, generate_twin
 
 # Small enough to commit (about 1.5 MB), long enough for train/val/test blocks of time;
 # lighter sensor noise than the full twin, because noise is what PNG cannot compress.
-STUB_CONFIG = dict(n_flights=2, duration_s=3.0, width=128, height=96, fps=10.0,
-                   imu_per_frame=12, p_sheet=0.6, rgb_noise=0.5, depth_noise=0.3)
+STUB_CONFIG = dict(n_flights=2, duration_s=5.2, width=128, height=96, fps=5.0,
+                   imu_per_frame=8, p_sheet=0.6, rgb_noise=0.5, depth_noise=0.3)
 
 
 def stub_config(seed: int = 0) -> TwinConfig:
