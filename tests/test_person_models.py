@@ -11,6 +11,15 @@ from perceptlab.person.data import flip_batch, flip_orientation, preprocess
 from perceptlab.person.losses import eq2_weights, task_losses, von_mises_loss
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    # small tensors: threads only add synchronisation (and a shared machine punishes it)
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def test_donet_matches_the_paper():
     net = build_person_net("donet")
     n = sum(p.numel() for p in net.parameters())
