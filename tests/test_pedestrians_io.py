@@ -132,3 +132,18 @@ def test_twin_source_generates_once_and_regenerates_on_a_new_config(tmp_path):
     assert (tmp_path / "twin" / "dataset.json").stat().st_mtime_ns == stamp
     _, again = TwinSource(tmp_path / "twin", {**cfg, "seed": 1}, progress=False).load()
     assert not np.allclose(again[0].keypoints, clips[0].keypoints)
+
+
+def test_committed_stubs_are_small_complete_openpose_clips():
+    from pathlib import Path
+
+    from perceptlab.pedestrians.motion import ACTIONS
+
+    root = Path(__file__).resolve().parents[1] / "data_stubs" / "pedestrians"
+    size = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
+    assert size < 1.5e6
+    _, clips = load_dataset(root)
+    train = {c.actions[0] for c in clips if c.split == "train"}
+    assert train == set(ACTIONS)
+    scenes = [c for c in clips if c.split == "scene"]
+    assert scenes and all(c.keypoints.shape[1] >= 3 and c.truth is not None for c in scenes)
