@@ -184,6 +184,7 @@ def test_pipeline_same_seed_same_metrics_and_learns():
     assert r1["best_model"] in ("single", "ensemble_a", "ensemble_b")
     assert r1["n_train"] == 48 and r1["n_val"] == 8 and r1["grid"] == (4, 4)
     assert 0 < r1["lsa"].retained_energy <= 1
+    assert r1["baselines"]["mean"] > 0.5 and r1["baselines"]["ridge"] < r1["baselines"]["mean"]
     # holdout stacking: the combined model is untouched, the ensemble changes
     assert r3["single"]["score"]["rmse"] == r1["single"]["score"]["rmse"]
     assert r3["ensemble_b"]["score"]["rmse"] != r1["ensemble_b"]["score"]["rmse"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from sklearn.linear_model import RidgeCV
 
 from .experiment import (
     DOMAINS,
@@ -104,6 +105,11 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
     res = {"lsa": lsa, "grid": grid, "n_train": int(len(y_tr)), "n_val": int(val.sum()),
            "stacking": stacking,
            "combined": [], "agents": {}}
+    # --- yardsticks, not in the paper: the training mean (RMSE near 1 on standardised targets)
+    # and a ridge regression on the same LSA vectors (a linear read-out of the features)
+    ridge = RidgeCV(alphas=np.logspace(-2, 4, 13)).fit(X_fit, s_fit)
+    res["baselines"] = {"mean": scored(np.zeros_like(s_te))["rmse"],
+                        "ridge": scored(ridge.predict(X_te).astype(np.float32))["rmse"]}
     # --- combined-domain single model (section 2.1.1), one run per configuration
     best_val = np.inf
     for cfg in combined_sweep:

@@ -36,11 +36,15 @@ def energy_curve(lsa, label: str = ""):
     """Retained signal energy of LSA against the number of components."""
     e = lsa.energy()
     k = lsa.n_components
-    fig, ax = plt.subplots(figsize=(5, 3.2))
-    ax.plot(np.arange(1, len(e) + 1), e, lw=1.5)
+    rest = (e - e[0]) / max(1 - e[0], 1e-12)  # share of the energy left after component 1
+    fig, ax = plt.subplots(figsize=(5.5, 3.4))
+    n = np.arange(1, len(e) + 1)
+    ax.plot(n, e, lw=1.5, label="all energy")
+    ax.plot(n, rest, lw=1.5, label="energy beyond component 1 (about the mean feature)")
     ax.axvline(k, color="C3", ls="--", lw=1)
-    ax.annotate(f"k = {k}: {e[k - 1]:.1%}", (k, e[k - 1]), xytext=(8, -14),
-                textcoords="offset points", fontsize=8, color="C3")
+    ax.annotate(f"k = {k}: {e[k - 1]:.1%} / {rest[k - 1]:.1%}", (k, rest[k - 1]),
+                xytext=(8, -14), textcoords="offset points", fontsize=8, color="C3")
+    ax.legend(fontsize=7, loc="lower right")
     ax.set_xscale("log")
     ax.set_xlabel("number of LSA components")
     ax.set_ylabel("retained energy  sum s_i^2 / sum s^2")
@@ -64,7 +68,7 @@ def rmse_by_set(results: dict, paper: dict):
                label=f"{MODEL_NAMES[m]} (paper)")
     ax.set_xticks(np.arange(len(sets)), [s.replace("set", "Set ") for s in sets])
     ax.set_ylabel("average RMSE (Eq. 1)")
-    ax.legend(fontsize=6, ncol=2)
+    ax.legend(fontsize=6, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.12))
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     return fig

@@ -20,6 +20,8 @@ def set_metrics(res: dict) -> dict:
     out = {"single_model_rmse": res["single"]["score"]["rmse"],
            "ensemble_a_rmse": res["ensemble_a"]["score"]["rmse"],
            "ensemble_b_rmse": res["ensemble_b"]["score"]["rmse"],
+           "mean_baseline_rmse": res["baselines"]["mean"], "ridge_baseline_rmse":
+           res["baselines"]["ridge"],
            "best_model": res["best_model"], "n_train": res["n_train"], "n_val": res["n_val"],
            "lsa_energy": res["lsa"].retained_energy,
            "combined_config": res["single"]["name"],
@@ -42,8 +44,10 @@ def table1_rows(results: dict) -> list[dict]:
             rows.append({"quantity": f"Table 1 {name} {entry['name']} (combined, test RMSE)",
                          "paper": PAPER_TABLE1[name].get(entry["name"]),
                          "ours": round(entry["score"]["rmse"], 3),
-                         "note": f"val RMSE {entry['val_rmse']:.3f}; filters "
-                                 f"{entry['config'].get('filter_size', (2, 2))}"})
+                         "note": f"val RMSE {entry['val_rmse']:.3f}; filter size "
+                                 f"{list(entry['config'].get('filter_size', (2, 2)))}, counts rot "
+                                 f"{list(entry['config'].get('rot_filters', ()))} / trans "
+                                 f"{list(entry['config'].get('trans_filters', ()))}"})
     return rows
 
 
