@@ -7,5 +7,9 @@
 - :mod:`.models`    combined-domain CNN pair (2.1.1), domain-specific and relationship
                     agents (2.1.2)
 - :mod:`.experiment` training sets 1-3, training, the Eq. 1 metric and median errors (section 3)
+- :mod:`.pipeline`  one training set end to end (LSA, combined model, agents, Methods A and B)
+- :mod:`.data`      the two domains as Cambridge splits, locations, pooled arrays
+- :mod:`.report`    Tables 1 and 2, the claims of section 3.3, metrics.json blocks
 - :mod:`.plots`     the notebook's figures
+- :mod:`.stubs`, :mod:`.bench`  ``make stubs`` and ``make bench`` (VGG19 fc7 images/s)
 """
