@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import importlib
+import json
 import os
 import platform
 import time
@@ -42,6 +43,12 @@ def main(argv=None) -> int:
         "cpu_count": os.cpu_count(),
         "results": {},
     }
+    path = repo_root() / "results" / "bench.json"
+    if args.only and path.exists():  # a partial run updates its rows, keeps the others
+        try:
+            out["results"] = json.loads(path.read_text()).get("results", {})
+        except json.JSONDecodeError:
+            pass
     for name in args.only or MODULES:
         try:
             mod = importlib.import_module(f"perceptlab.{name}")
@@ -58,7 +65,7 @@ def main(argv=None) -> int:
         res["bench_seconds"] = round(time.perf_counter() - t0, 2)
         out["results"][name] = res
         print(f"{name}: {res}")
-    path = write_json(repo_root() / "results" / "bench.json", out)
+    write_json(path, out)
     print(f"wrote {path}")
     return 0
 
