@@ -51,6 +51,7 @@ def test_lsa_matches_sklearn_truncated_svd():
     e = lsa.energy()
     assert np.all(np.diff(e) >= -1e-12) and e[-1] == pytest.approx(1.0)
     assert lsa.retained_energy == pytest.approx(e[4])
+    assert lsa.retained_energy_beyond_first == pytest.approx((e[4] - e[0]) / (1 - e[0]))
     with pytest.raises(ValueError, match="n_components=41"):
         LSA(41).fit(X)
 
@@ -207,3 +208,21 @@ def test_combined_model_learns_a_linear_pose_map(optimizer):
                         optimizer=optimizer, progress=False)
     assert r.history[0]["val_rmse"] > 0.9
     assert r.history[r.best_epoch]["val_rmse"] < 0.8
+
+
+def _fake(single, a, b, mean=1.0):
+    return {"single": {"score": {"rmse": single}}, "ensemble_a": {"score": {"rmse": a}},
+            "ensemble_b": {"score": {"rmse": b}}, "baselines": {"mean": mean}}
+
+
+def test_claims_follow_the_numbers():
+    from perceptlab.camera_pose.report import check_claims
+    paper_like = {"set1": _fake(0.474, 0.495, 0.131), "set2": _fake(0.548, 0.391, 0.137),
+                  "set3": _fake(0.495, 0.686, 0.112)}
+    assert [c["reproduced"] for c in check_claims(paper_like)] == [True, True, True]
+    # Method B no better than the mean predictor: stable, but not "keeping its accuracy"
+    flat = {s: _fake(0.5, 0.9, 0.99, mean=0.98) for s in ("set1", "set2", "set3")}
+    assert [c["reproduced"] for c in check_claims(flat)] == [False, False, False]
+    drift = {"set1": _fake(0.5, 0.4, 0.1), "set2": _fake(0.5, 0.4, 0.2),
+             "set3": _fake(0.5, 0.4, 0.1)}
+    assert [c["reproduced"] for c in check_claims(drift)] == [True, True, False]

@@ -57,3 +57,9 @@ class LSA:
     @property
     def retained_energy(self) -> float:
         return float(self.energy()[self.n_components - 1])
+
+    @property
+    def retained_energy_beyond_first(self) -> float:
+        """Share of the energy outside component 1 (about the mean feature) that k keep."""
+        e = self.energy()
+        return float((e[self.n_components - 1] - e[0]) / max(1.0 - e[0], 1e-12))

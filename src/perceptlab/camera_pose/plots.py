@@ -66,6 +66,13 @@ def rmse_by_set(results: dict, paper: dict):
         ax.bar(x - w / 2, ours, w, color=f"C{j}", label=f"{MODEL_NAMES[m]} (ours)")
         ax.bar(x + w / 2, theirs, w, color=f"C{j}", alpha=0.35, hatch="//",
                label=f"{MODEL_NAMES[m]} (paper)")
+    for i, s in enumerate(sets):  # the yardsticks: training-mean predictor, ridge read-out
+        if "baselines" in results[s]:
+            b = results[s]["baselines"]
+            ax.hlines(b["mean"], i - 0.45, i + 0.45, colors="k", linestyles="--", lw=1,
+                      label="training-mean predictor" if i == 0 else None)
+            ax.hlines(b["ridge"], i - 0.45, i + 0.45, colors="0.4", linestyles=":", lw=1.2,
+                      label="ridge on LSA vectors" if i == 0 else None)
     ax.set_xticks(np.arange(len(sets)), [s.replace("set", "Set ") for s in sets])
     ax.set_ylabel("average RMSE (Eq. 1)")
     ax.legend(fontsize=6, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.12))

@@ -24,6 +24,7 @@ def set_metrics(res: dict) -> dict:
            res["baselines"]["ridge"],
            "best_model": res["best_model"], "n_train": res["n_train"], "n_val": res["n_val"],
            "lsa_energy": res["lsa"].retained_energy,
+           "lsa_energy_beyond_first": res["lsa"].retained_energy_beyond_first,
            "combined_config": res["single"]["name"],
            "agent_configs": {d: res["agents"][d]["name"] for d in DOMAINS}}
     for dom in DOMAINS:
@@ -80,12 +81,18 @@ def check_claims(results: dict) -> list[dict]:
     if {"set1", "set2", "set3"} <= set(r):
         worst = max(r["set2"]["ensemble_b"], r["set3"]["ensemble_b"]) / r["set1"]["ensemble_b"]
         worst_single = max(r["set2"]["single"], r["set3"]["single"]) / r["set1"]["single"]
+        # a model as poor as the training mean is "stable" for free: ask for skill as well
+        skill = [r[s]["ensemble_b"] < results[s]["baselines"]["mean"] for s in sets]
         claims.append({
             "claim": "the ensemble keeps its accuracy when the domains are imbalanced "
-                     f"(Method B's worst of Sets 2/3 within {IMBALANCE_TOLERANCE:.2f}x of Set 1)",
-            "reproduced": bool(worst <= IMBALANCE_TOLERANCE),
+                     f"(Method B's worst of Sets 2/3 within {IMBALANCE_TOLERANCE:.2f}x of Set 1, "
+                     "and better than the training-mean predictor on every set)",
+            "reproduced": bool(worst <= IMBALANCE_TOLERANCE and all(skill)),
             "evidence": f"Method B worst/Set 1 = {worst:.2f} (paper 0.137/0.131 = 1.05); "
-                        f"single model {worst_single:.2f} (paper 0.548/0.474 = 1.16)"})
+                        f"single model {worst_single:.2f} (paper 0.548/0.474 = 1.16); "
+                        "B vs mean predictor: " + ", ".join(
+                            f"{s} {r[s]['ensemble_b']:.3f}/{results[s]['baselines']['mean']:.3f}"
+                            for s in sets)})
     return claims
 
 
