@@ -19,6 +19,7 @@ def test_backbone_summary_picks_one_and_all_threads():
     a = out["a"]
     assert a["batch20_ms_1thread"] == 80.0 and a["batch20_ms_all_threads"] == 50.0
     assert a["hz"] == pytest.approx(20.0) and a["hz_1thread"] == pytest.approx(12.5)
+    assert a["hz_best_cpu"] == pytest.approx(20.0)  # the CUDA row does not count
     assert a["share_of_peak"] == 0.3 and a["share_of_peak_1thread"] == 0.2
     assert a["cuda_ms"] == 5.0 and a["all_threads"] == 2
     assert out["b"]["batch20_ms_all_threads"] == 10.0 and "cuda_ms" not in out["b"]

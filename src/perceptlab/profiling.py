@@ -28,6 +28,7 @@ __all__ = [
     "count_flops",
     "count_parameters",
     "cuda_status",
+    "interleaved_latency",
     "limit_threads",
     "matmul_peak_gflops",
     "measure_latency",
@@ -105,7 +106,10 @@ def measure_latency(
             if sync is not None:
                 sync()
             times[i] = time.perf_counter() - t0
-    ms = times * 1e3
+    return {**_summary(times * 1e3), "threads": int(n_threads), "device": str(device)}
+
+
+def _summary(ms: np.ndarray) -> dict:
     p10, p25, p50, p75, p90 = np.percentile(ms, [10, 25, 50, 75, 90])
     return {
         "median_ms": float(p50),
@@ -114,10 +118,44 @@ def measure_latency(
         "p90_ms": float(p90),
         "mean_ms": float(ms.mean()),
         "min_ms": float(ms.min()),
-        "repeats": int(repeats),
-        "threads": int(n_threads),
-        "device": str(device),
+        "repeats": int(len(ms)),
     }
+
+
+def interleaved_latency(
+    fns: dict[str, Callable[[], object]],
+    *,
+    warmup: int = 3,
+    repeats: int = 20,
+    threads: int | None = None,
+    device: str | torch.device = "cpu",
+) -> dict[str, dict]:
+    """Time several callables in interleaved rounds (a, b, c, a, b, c, ...): per-name stats.
+
+    A comparison (variant against reference, multi-task against single-task) measured one
+    after the other on a shared machine picks up the load's drift as a bias: whichever
+    ran during the busy minute looks slow. Interleaving gives every candidate the same
+    share of each minute. Returns ``{name: measure_latency-style dict}``.
+    """
+    if repeats < 1 or warmup < 0:
+        raise ValueError(f"need repeats >= 1 and warmup >= 0, got {repeats=}, {warmup=}")
+    sync = _default_sync(device)
+    times = {k: np.empty(repeats) for k in fns}
+    with _num_threads(threads) as n_threads, torch.inference_mode():
+        for fn in fns.values():
+            for _ in range(warmup):
+                fn()
+        for i in range(repeats):
+            for k, fn in fns.items():
+                if sync is not None:
+                    sync()
+                t0 = time.perf_counter()
+                fn()
+                if sync is not None:
+                    sync()
+                times[k][i] = time.perf_counter() - t0
+    return {k: {**_summary(t * 1e3), "threads": int(n_threads), "device": str(device)}
+            for k, t in times.items()}
 
 
 def count_parameters(model: torch.nn.Module, trainable_only: bool = False) -> int:

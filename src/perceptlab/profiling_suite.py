@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterable, Mapping
 
 from torch import nn
 
-from .profiling import count_parameters, measure_latency, profile_model
+from .profiling import count_parameters, interleaved_latency, measure_latency, profile_model
 
 __all__ = ["ROW_COLUMNS", "backbone_summary", "fps_sweep", "multi_vs_single", "rows_markdown",
            "time_models", "try_import"]
@@ -117,11 +117,12 @@ def _first_call_s(model: nn.Module, x, threads, device) -> float:
 
 
 def backbone_summary(rows: list[dict]) -> dict[str, dict]:
-    """``{model: {batch, batch20_ms_1thread, batch20_ms_all_threads, hz, hz_1thread, params,
-    gflops, share_of_peak, share_of_peak_1thread, (cuda_ms)}}`` from :func:`time_models` rows.
+    """``{model: {batch, batch20_ms_1thread, batch20_ms_all_threads, hz, hz_1thread, hz_best_cpu,
+    params, gflops, share_of_peak, share_of_peak_1thread, (cuda_ms)}}`` from :func:`time_models`.
 
     "All threads" is the largest CPU thread count measured; ``hz`` = frames per second when
-    one frame is one batch, on all threads (paper 000 counts a frame as its ~20 candidates).
+    one frame is one batch, on all threads (paper 000 counts a frame as its ~20 candidates);
+    ``hz_best_cpu`` the best CPU setting (on a loaded machine, all threads can be slower).
     The ``batch20_`` names follow the issue; ``batch`` says what batch was really timed.
     """
     out: dict[str, dict] = {}
@@ -132,7 +133,8 @@ def backbone_summary(rows: list[dict]) -> dict[str, dict]:
         entry = {
             "batch": one["batch"], "batch20_ms_1thread": one["median_ms"],
             "batch20_ms_all_threads": allt["median_ms"], "all_threads": allt["threads"],
-            "hz": allt["hz"], "hz_1thread": one["hz"], "params": one["params"],
+            "hz": allt["hz"], "hz_1thread": one["hz"],
+            "hz_best_cpu": max(r["hz"] for r in cpu), "params": one["params"],
             "gflops": one["gflops"], "share_of_peak": allt["share_of_peak"],
             "share_of_peak_1thread": one["share_of_peak"],
         }
@@ -154,17 +156,19 @@ def multi_vs_single(
     """One multi-task network ``(model, input)`` against the single-task ones it replaces.
 
     Latency of the singles is the sum of their medians (run one after the other, as a
-    robot without the multi-task net would). Ratios are multi / sum of singles; the
-    reductions are ``100 (1 - ratio)``, as paper 001 Table 4 states them (39 %, 35 %).
+    robot without the multi-task net would); all are timed in interleaved rounds. Ratios
+    are multi / sum of singles; the reductions are ``100 (1 - ratio)``, as paper 001
+    Table 4 states them (39 %, 35 %).
     """
-    def ms(model, x):
+    def call(model, x):
         model.eval()
-        return measure_latency(lambda: model(*x) if isinstance(x, tuple) else model(x),
-                               warmup=warmup, repeats=repeats, threads=threads)["median_ms"]
+        return lambda: model(*x) if isinstance(x, tuple) else model(x)
 
-    multi_ms, multi_params = ms(*multi), count_parameters(multi[0])
-    single = {k: {"params": count_parameters(m), "median_ms": ms(m, x)}
-              for k, (m, x) in singles.items()}
+    fns = {"__multi__": call(*multi), **{k: call(m, x) for k, (m, x) in singles.items()}}
+    lat = interleaved_latency(fns, warmup=warmup, repeats=repeats, threads=threads)
+    multi_ms, multi_params = lat["__multi__"]["median_ms"], count_parameters(multi[0])
+    single = {k: {"params": count_parameters(m), "median_ms": lat[k]["median_ms"]}
+              for k, (m, _) in singles.items()}
     p_sum = sum(s["params"] for s in single.values())
     t_sum = sum(s["median_ms"] for s in single.values())
     return {

@@ -31,7 +31,7 @@ from collections.abc import Callable, Mapping
 import torch
 from torch import nn
 
-from .profiling import cuda_status, measure_latency
+from .profiling import cuda_status, interleaved_latency, measure_latency
 
 __all__ = ["VARIANTS", "VariantUnavailable", "as_module", "compare_variants", "flatten_outputs",
            "make_variant"]
@@ -209,6 +209,10 @@ def compare_variants(
 ) -> dict[str, dict]:
     """Time each variant of ``model`` on ``example`` and compare it with eager fp32.
 
+    Every runner is prepared first (a ``torch.compile`` variant compiles on its first
+    call, reported as ``prepare_s``); then the CPU variants are timed in interleaved rounds
+    (:func:`perceptlab.profiling.interleaved_latency`), so a change of the machine's load
+    does not favour whichever ran last; a CUDA variant is timed on its own.
     ``evaluate(runner) -> {metric: value}`` scores a runner on the task's test split (the
     notebook supplies it); the change is ``variant - eager``. ``skip`` maps a variant to
     the reason it is not run (e.g. compile time on profile tiny); it is reported as such.
@@ -220,7 +224,7 @@ def compare_variants(
     skip = dict(skip or {})
     names = ["eager_fp32"] + [v for v in variants if v != "eager_fp32"]
     results: dict[str, dict] = {}
-    ref_out = ref_ms = ref_metrics = None
+    ready: dict[str, tuple[Callable, list[torch.Tensor], float]] = {}
     for name in names:
         if name in skip:
             results[name] = {"skipped": skip[name]}
@@ -230,24 +234,38 @@ def compare_variants(
             runner = make_variant(name, model, device)
             with torch.inference_mode():
                 out = flatten_outputs(runner(example))  # first call: compiles, if it does
-            prepare_s = time.perf_counter() - t0
-            timed_on = "cuda" if name.endswith("cuda") else device
-            lat = measure_latency(lambda r=runner: r(example), warmup=warmup, repeats=repeats,
-                                  threads=threads, device=timed_on)
-            metrics = dict(evaluate(runner)) if evaluate is not None else {}
+            ready[name] = (runner, out, time.perf_counter() - t0)
         except Exception as exc:  # reported, not hidden: this is what the notebook shows
-            results[name] = {"failed": _reason(exc)}
             if name == "eager_fp32":
                 raise
+            results[name] = {"failed": _reason(exc)}
+    cpu = {k: (lambda r=r: r(example)) for k, (r, _, _) in ready.items() if not k.endswith("cuda")}
+    lat = interleaved_latency(cpu, warmup=warmup, repeats=repeats, threads=threads, device=device)
+    for k, (r, _, _) in ready.items():
+        if k.endswith("cuda"):
+            lat[k] = measure_latency(lambda r=r: r(example), warmup=warmup, repeats=repeats,
+                                     device="cuda")
+    ref_out, ref_ms = ready["eager_fp32"][1], lat["eager_fp32"]["median_ms"]
+    ref_metrics = None
+    for name in names:
+        if name not in ready:
             continue
-        row = {"median_ms": lat["median_ms"], "iqr_ms": lat["iqr_ms"], "prepare_s": prepare_s,
-               "threads": lat["threads"], "metrics": metrics}
-        if name == "eager_fp32":
-            ref_out, ref_ms, ref_metrics = out, lat["median_ms"], metrics
-        row["speedup"] = ref_ms / lat["median_ms"]
-        row["max_abs_diff"] = max(float((a - b).abs().max()) if a.numel() else 0.0
-                                  for a, b in zip(out, ref_out, strict=True))
-        row["metric_change"] = {k: float(v) - float(ref_metrics[k])
-                                for k, v in metrics.items() if k in ref_metrics}
-        results[name] = row
-    return results
+        runner, out, prepare_s = ready[name]
+        try:
+            metrics = dict(evaluate(runner)) if evaluate is not None else {}
+        except Exception as exc:
+            if name == "eager_fp32":
+                raise
+            results[name] = {"failed": "scoring: " + _reason(exc)}
+            continue
+        ref_metrics = metrics if name == "eager_fp32" else ref_metrics
+        results[name] = {
+            "median_ms": lat[name]["median_ms"], "iqr_ms": lat[name]["iqr_ms"],
+            "prepare_s": prepare_s, "threads": lat[name]["threads"], "metrics": metrics,
+            "speedup": ref_ms / lat[name]["median_ms"],
+            "max_abs_diff": max(float((a - b).abs().max()) if a.numel() else 0.0
+                                for a, b in zip(out, ref_out, strict=True)),
+            "metric_change": {k: float(v) - float(ref_metrics[k])
+                              for k, v in metrics.items() if k in ref_metrics},
+        }
+    return {name: results[name] for name in names}
