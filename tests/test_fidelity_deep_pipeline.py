@@ -120,6 +120,10 @@ def test_scores_match_the_metrics_module_and_handle_constants():
     sc1 = classifier_scores(bins, off_by_one, y)
     assert sc1["accuracy"] == pytest.approx(np.mean(c == 3))
     assert sc1["within_one_accuracy"] == 1.0
+    # confident logits: the expected rate is the representative of the arg-max class
+    assert sc["rmse_expected"] == pytest.approx(sc["rmse"], rel=1e-3)
+    flat = classifier_scores(bins, np.zeros((200, 4)), y)  # uniform: the mean representative
+    assert np.isnan(flat["pearson_expected"]) and flat["rmse_expected"] > 0
 
 
 def test_windows_and_cumulative_error():

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perceptlab.fidelity.classes import EqualFrequencyBins
+from perceptlab.fidelity.classes import EqualFrequencyBins, expected_rate
 from perceptlab.metrics import (
     accuracy,
     correlation_eq4,
@@ -54,7 +54,8 @@ def classifier_scores(bins: EqualFrequencyBins, logits, y) -> dict[str, float]:
     ``accuracy`` (Eq. 5), ``within_one_accuracy`` (|predicted - true bin| <= 1, section
     3.5.1), ``chance_accuracy`` = 1/K, ``better_than_chance`` = accuracy / chance - 1 (the
     paper's "47% better than random guessing"), and the regression scores of the
-    predicted classes mapped back to their representative error rates.
+    predicted classes mapped back to their representative error rates; the same scores with
+    the suffix ``_expected`` for the probability-weighted rate (softmax x representatives).
     """
     c_true = bins.transform(y)
     c_hat = np.asarray(logits).argmax(axis=1)
@@ -63,6 +64,12 @@ def classifier_scores(bins: EqualFrequencyBins, logits, y) -> dict[str, float]:
            "chance_accuracy": bins.chance_accuracy,
            "better_than_chance": acc / bins.chance_accuracy - 1.0}
     out.update(regression_scores(y, bins.inverse_transform(c_hat)))
+    # not in the paper: the probability-weighted rate, a smoother read-out of the same logits
+    z = np.asarray(logits, float)
+    p = np.exp(z - z.max(axis=1, keepdims=True))
+    soft = regression_scores(y, expected_rate(p / p.sum(axis=1, keepdims=True),
+                                              bins.representatives_))
+    out.update({f"{k}_expected": v for k, v in soft.items()})
     return out
 
 
