@@ -53,7 +53,7 @@ def run(quick: bool = False) -> dict:
     variants = compare_variants(reference_net("mobilenet_v2_0.25"), x,
                                 ("channels_last", "bf16_autocast", "int8_dynamic_linear",
                                  "torch_compile", "fp16_cuda"),
-                                threads=threads[-1], warmup=warmup, repeats=repeats,
+                                threads=1, warmup=warmup, repeats=repeats,
                                 skip={"torch_compile": "not in the bench (compiling takes ~30 s "
                                                        "per net here); see notebook 05"})
     speedups = {k: v.get("speedup", v.get("failed", v.get("skipped"))) for k, v in variants.items()}
@@ -61,5 +61,6 @@ def run(quick: bool = False) -> dict:
         "peak_gflops": peak,
         "cuda": cuda_status()[1],
         "rows": rows,
-        "mobilenet_v2_0.25_speedup_all_threads": speedups,
+        # one thread, interleaved rounds: a ratio a busy shared machine disturbs least
+        "mobilenet_v2_0.25_speedup_1thread": speedups,
     }
