@@ -9,7 +9,7 @@ def test_reference_nets_take_one_depth_channel(name):
     net = pb.reference_net(name)
     assert not net.training
     with torch.no_grad():
-        out = net(torch.zeros(1, 1, 64, 64))
+        out = net(torch.zeros(1, 1, 32, 32))
     assert out.shape == (1, 1000)
 
 
