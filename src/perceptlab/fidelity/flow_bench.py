@@ -4,7 +4,7 @@
   MATLAB's defaults, on a smooth random texture moved by a sub-pixel shift;
 * SqueezeNet (2-channel, 16 logits) training samples/s on 64x48 inputs on the CPU, one
   Adam step per batch, at batch 128 (the full profile's) and 1024 (the paper's; skipped in
-  quick mode), with torch's current thread count.
+  quick mode), with torch's current thread count, and batch 128 on one thread.
 
 Medians over repeats, after a warm-up.
 """
@@ -60,6 +60,14 @@ def run(quick: bool = False) -> dict:
 
         sec = _median_seconds(step, 2 if quick else 5)
         out[f"squeezenet_train_samples_per_s_batch{bs}"] = bs / sec
+        if bs == 128:  # on a shared machine one thread can beat two; say which
+            n = torch.get_num_threads()
+            torch.set_num_threads(1)
+            try:
+                sec = _median_seconds(step, 2 if quick else 5)
+            finally:
+                torch.set_num_threads(n)
+            out["squeezenet_train_samples_per_s_batch128_1thread"] = bs / sec
     return out
 
 
