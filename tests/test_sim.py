@@ -173,6 +173,16 @@ def test_body_stands_on_the_floor_at_its_height():
     assert (j["left_hip"][:2] - j["pelvis"][:2]) @ left_of_facing > 0
 
 
+def test_positive_abduction_swings_limbs_away_from_the_midline():
+    shape = BodyShape(1.75)
+    rest = body_joints(shape, BodyPose(shoulder_abd=(0.0, 0.0)))
+    spread = body_joints(shape, BodyPose(shoulder_abd=(0.6, 0.6), hip_abd=(0.3, 0.3)))
+    # yaw 0 faces +x, so the body's left is +y
+    for joint, sgn in (("wrist", 1.0), ("ankle", 1.0)):
+        assert sgn * (spread[f"left_{joint}"][1] - rest[f"left_{joint}"][1]) > 0.05
+        assert sgn * (spread[f"right_{joint}"][1] - rest[f"right_{joint}"][1]) < -0.05
+
+
 def test_sitting_pose_and_layouts():
     shape = BodyShape(1.7)
     sit = BodyPose(hip_flex=(1.5, 1.5), knee_flex=(1.5, 1.5), pelvis_height=0.45)

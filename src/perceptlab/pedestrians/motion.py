@@ -21,9 +21,8 @@ from perceptlab.sim.body import BodyPose, BodyShape
 
 ACTIONS = ("standing", "sitting", "walking", "jogging", "running", "skateboarding")
 
-# perceptlab.sim.body turns a positive shoulder/hip abduction towards the midline (across the
-# body), so outward abduction is passed as a negative angle here.
-_OUT = -1.0
+# Abduction in perceptlab.sim.body is positive outwards, away from the midline.
+_OUT = 1.0
 _ARMS_HANG = (_OUT * 0.1, _OUT * 0.1)
 
 # (cadence Hz, speed in body heights per s, hip amp, knee amp, arm amp, elbow bend, lean, bounce m)

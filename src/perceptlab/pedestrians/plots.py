@@ -14,8 +14,8 @@ _SUBSET_COLORS = ("tab:green", "tab:blue", "tab:red")
 
 def template_skeleton() -> np.ndarray:
     """A standing OpenPose-18 skeleton seen from the front, (18, 2), y down, metres."""
-    # negative abduction = outwards in perceptlab.sim.body (see motion.py)
-    pose = BodyPose(shoulder_abd=(-0.5, -0.5), elbow_flex=(0.4, 0.4), hip_abd=(-0.12, -0.12))
+    # arms and legs a little away from the body, so every bone is visible
+    pose = BodyPose(shoulder_abd=(0.5, 0.5), elbow_flex=(0.4, 0.4), hip_abd=(0.12, 0.12))
     kp = keypoints(body_joints(BodyShape(), pose), OPENPOSE18)
     return np.stack([kp[:, 1], -kp[:, 2]], 1)
 

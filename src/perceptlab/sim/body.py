@@ -116,9 +116,9 @@ class BodyPose:
 
     ``yaw`` turns the whole body about world z (0 faces +x). ``torso_yaw`` turns the
     upper body against the pelvis, ``torso_pitch`` leans it forward. Leg and arm angles
-    are (left, right) pairs: flexion moves the limb forward, abduction sideways, knee and
-    elbow flexion bend the lower segment. ``pelvis_height`` None puts the lower foot on
-    the floor; a number (m) places the pelvis there (sitting on a seat).
+    are (left, right) pairs: flexion moves the limb forward, abduction sideways away from
+    the midline, knee and elbow flexion bend the lower segment. ``pelvis_height`` None puts
+    the lower foot on the floor; a number (m) places the pelvis there (sitting on a seat).
     """
 
     position: tuple[float, float] = (0.0, 0.0)
@@ -165,7 +165,7 @@ def body_joints(shape: BodyShape, pose: BodyPose) -> dict[str, np.ndarray]:
     for i, side in enumerate(("left", "right")):
         sgn = 1.0 if side == "left" else -1.0
         hip = np.array([0.0, sgn * L("hip_w") / 2, 0.0])
-        R_thigh = _ry(-pose.hip_flex[i]) @ _rx(-sgn * pose.hip_abd[i])
+        R_thigh = _ry(-pose.hip_flex[i]) @ _rx(sgn * pose.hip_abd[i])
         knee = hip + R_thigh @ down * L("thigh")
         R_shank = R_thigh @ _ry(pose.knee_flex[i])
         ankle = knee + R_shank @ down * L("shank")
@@ -182,7 +182,7 @@ def body_joints(shape: BodyShape, pose: BodyPose) -> dict[str, np.ndarray]:
     for i, side in enumerate(("left", "right")):
         sgn = 1.0 if side == "left" else -1.0
         sh = j["neck"] + R_torso @ np.array([0.0, sgn * L("shoulder_w") / 2, -0.03 * shape.height])
-        R_up = R_torso @ _ry(-pose.shoulder_flex[i]) @ _rx(-sgn * pose.shoulder_abd[i])
+        R_up = R_torso @ _ry(-pose.shoulder_flex[i]) @ _rx(sgn * pose.shoulder_abd[i])
         el = sh + R_up @ down * L("upper_arm")
         wr = el + R_up @ _ry(-pose.elbow_flex[i]) @ down * L("forearm")
         j[f"{side}_shoulder"], j[f"{side}_elbow"], j[f"{side}_wrist"] = sh, el, wr
