@@ -117,6 +117,45 @@ def test_fit_sequence_model_learns_the_flow_norm():
         fit_sequence_model(m, inp, tw, target=target, loss="mse")
 
 
+class _Interrupt(RuntimeError):
+    pass
+
+
+def test_fit_sequence_model_resumes_after_an_interruption(tmp_path):
+    """Killed in the middle of its second evaluation, a rerun goes on from the first
+    checkpoint and ends with the weights and history of an uninterrupted run."""
+    inp = _inputs(n=60)
+    target = 0.5 * inp["flow_norm"]
+    tw = training_windows(np.arange(60), np.zeros(60, int), T=10, stride=5)
+    calls = []
+
+    def run(ckpt, interrupt_at=None):
+        def evaluate(m):
+            calls.append(1)
+            if len(calls) == interrupt_at:
+                raise _Interrupt
+            return {"val_out": float(predict_frames(m, inp, tw[:2])[1].mean())}
+
+        torch.manual_seed(0)
+        m = ImuFlowLSTM(hidden=8, num_layers=1)
+        return fit_sequence_model(m, inp, tw, target=target, loss="rmse", lr=1e-2,
+                                  iterations=6, eval_every=2, batch_size=4, evaluate=evaluate,
+                                  checkpoint_dir=ckpt, progress=False)
+
+    full = run(None)
+    calls.clear()
+    with pytest.raises(_Interrupt):
+        run(tmp_path / "ckpt", interrupt_at=2)
+    assert (tmp_path / "ckpt" / "last.pt").exists()
+    calls.clear()
+    resumed = run(tmp_path / "ckpt")
+    assert resumed.resumed_from == 0 and len(calls) == 2  # epochs 1 and 2 only
+    strip = lambda h: [{k: v for k, v in e.items() if k != "seconds"} for e in h]  # noqa: E731
+    assert strip(resumed.history) == strip(full.history)
+    for k, v in full.model.state_dict().items():
+        torch.testing.assert_close(resumed.model.state_dict()[k], v, msg=k)
+
+
 def test_conv_lstm_trains_with_cross_entropy():
     inp = _inputs(n=30)
     classes = torch.randint(0, 5, (30,), generator=torch.Generator().manual_seed(1))
