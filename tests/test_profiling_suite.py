@@ -105,3 +105,24 @@ def test_rows_markdown_columns_and_missing_values():
     lines = text.splitlines()
     assert lines[0] == "| model | ms | params | x |" and lines[1] == "|---|---|---|---|"
     assert lines[2] == "| a | 1.235 | 5 | – |"
+
+
+def test_time_models_counts_flops_once_per_model(monkeypatch):
+    from perceptlab import profiling as pf
+
+    calls = []
+    real = pf.count_flops
+
+    def counting(model, inputs):
+        calls.append(type(model).__name__)
+        return real(model, inputs)
+
+    monkeypatch.setattr(pf, "count_flops", counting)
+    x = torch.randn(3, 8)
+    rows = su.time_models({"lin": lambda: nn.Linear(8, 4)}, {"lin": x}, threads=(1, 2),
+                          peak={}, warmup=0, repeats=1)
+    assert calls == ["Linear"]  # the second thread setting reuses the count
+    assert [r["threads"] for r in rows] == [1, 2]
+    assert rows[0]["flops"] == rows[1]["flops"] == 2 * 3 * 8 * 4
+    # a count passed in is used as is
+    assert pf.profile_model(nn.Linear(8, 4), x, repeats=1, flops=10)["gflops"] == 1e-8

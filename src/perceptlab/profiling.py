@@ -214,13 +214,16 @@ def profile_model(
     repeats: int = 20,
     peak_gflops: float | None = None,
     name: str | None = None,
+    flops: int | None = None,
 ) -> dict:
     """One results-table row for ``model`` on ``example_input`` (tensor or tuple).
 
     The model is moved to ``device`` and put in eval mode for the measurement (its
     training flag is restored). ``name`` labels the row (default: the class name);
+    ``flops`` is a count already taken for this model and input (FLOPs do not depend on the
+    thread count, and counting costs one slow forward pass), else it is counted here;
     ``batch`` is the first dimension of the first tensor argument (None without one).
-    Returns ``{model, batch, params, gflops (per forward pass),
+    Returns ``{model, batch, params, gflops (per forward pass), flops (the same, as counted),
     median_ms, iqr_ms, p10_ms, p90_ms, hz (= 1000 / median_ms), achieved_gflops
     (= gflops / median seconds), share_of_peak (achieved / peak_gflops, None without
     a peak), threads, repeats, device}``.
@@ -230,7 +233,7 @@ def profile_model(
     args = tuple(a.to(device) if isinstance(a, torch.Tensor) else a
                  for a in _as_args(example_input))  # fmt: skip
     try:
-        flops = count_flops(model, args)
+        flops = count_flops(model, args) if flops is None else int(flops)
         lat = measure_latency(lambda: model(*args), warmup=warmup, repeats=repeats,
                               threads=threads, device=device)  # fmt: skip
     finally:
@@ -243,6 +246,7 @@ def profile_model(
         "batch": None if batch is None else int(batch),
         "params": count_parameters(model),
         "gflops": gflops,
+        "flops": flops,
         "median_ms": lat["median_ms"],
         "iqr_ms": lat["iqr_ms"],
         "p10_ms": lat["p10_ms"],

@@ -101,9 +101,10 @@ def time_models(
             first = _first_call_s(built[name], inputs[name], t, device)
             n_rep = max(min_repeats, min(repeats, int(budget_s / max(first, 1e-6))))
             n_warm = warmup - 1
+        known = next((r["flops"] for r in rows if r["model"] == name), None)
         rows.append(profile_model(built[name], inputs[name], threads=t, device=device,
                                   warmup=n_warm, repeats=n_rep, peak_gflops=peak.get(key),
-                                  name=name))
+                                  name=name, flops=known))
     return rows
 
 
