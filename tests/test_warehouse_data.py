@@ -170,3 +170,21 @@ def test_mask_of_other_size_rejected(tmp_path):
     cv2.imwrite(str(d / first), np.zeros((60, 80), np.uint8))
     with pytest.raises(ValueError, match="freespace_train.txt:1: mask .* is 80x60 but image"):
         load_freespace(d, "train")
+
+
+def test_keep_clear_moves_a_worker_out_of_the_lens_along_its_bearing():
+    from perceptlab.warehouse.scene import MIN_CLEARANCE, keep_clear, random_worker
+
+    eye = np.array([0.0, 0.0, 1.0])
+    w = random_worker(np.random.default_rng(2), (0.15, 0.3), 1000)  # arms around the camera
+    joints = np.array(list(w.joints.values()))
+    assert np.linalg.norm(joints - eye, axis=1).min() < MIN_CLEARANCE
+    moved = keep_clear(w, eye)
+    joints2 = np.array(list(moved.joints.values()))
+    assert np.linalg.norm(joints2 - eye, axis=1).min() >= MIN_CLEARANCE
+    p0, p1 = np.array(w.pose.position), np.array(moved.pose.position)
+    assert p0[0] * p1[1] - p0[1] * p1[0] == pytest.approx(0, abs=1e-9)  # same bearing
+    assert p1 @ p0 > p0 @ p0  # pushed back
+    np.testing.assert_allclose(joints2 - joints, np.tile(np.r_[p1 - p0, 0], (len(joints), 1)))
+    far = random_worker(np.random.default_rng(2), (0.0, 5.0), 1001)
+    assert keep_clear(far, eye).pose.position == far.pose.position  # already clear: unchanged

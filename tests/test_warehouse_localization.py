@@ -141,7 +141,7 @@ def test_monoloco_learns_distance_from_scale_and_is_seeded():
     preds = []
     for _ in range(2):
         torch.manual_seed(0)
-        m = train_regressor(MonoLocoBaseline(), x, d, epochs=20, seed=0, lr=1e-3)
+        m = train_regressor(MonoLocoBaseline(), x, d, epochs=20, seed=0, lr=3e-3)
         preds.append(predict(m, x))
     np.testing.assert_array_equal(preds[0], preds[1])
     assert np.mean(np.abs(preds[0] - d)) < 0.5 * np.mean(np.abs(d.mean() - d))

@@ -142,3 +142,22 @@ def test_example_inputs_run_every_network():
             net.eval()(*example_inputs(name, (64, 48)))
     with pytest.raises(ValueError, match="name"):
         example_inputs("pose")
+
+
+def test_cost_table_counts_the_shared_backbone_once():
+    from perceptlab.warehouse.localization import KeypointRefiner, MonoLocoBaseline
+    from perceptlab.warehouse.pipeline import cost_table
+
+    torch.manual_seed(0)
+    loc = (MonoLocoBaseline(), KeypointRefiner())
+    c = cost_table((64, 48), loc, repeats=1)
+    rows = c["rows"]
+    assert rows["localization"]["params"] == sum(count_parameters(m) for m in loc)
+    assert c["params_single_sum"] == sum(
+        rows[k]["params"] for k in ("keypoint_net", "localization", "free_space_net"))  # fmt: skip
+    backbone = count_parameters(MultiTaskNet().backbone)
+    assert c["params_single_sum"] - c["params_multi"] == backbone  # one backbone fewer
+    assert c["params_saving"] == pytest.approx(backbone / c["params_single_sum"])
+    assert all(r["ms"] > 0 for r in rows.values())
+    assert c["latency_multi_ms"] == pytest.approx(
+        rows["multi_task_net"]["ms"] + rows["localization"]["ms"])  # fmt: skip

@@ -23,7 +23,7 @@ from .localization import (
     refinement_tokens,
     train_regressor,
 )
-from .models import FreeSpaceNet, KeypointNet, MultiTaskNet
+from .models import FreeSpaceNet, KeypointNet, MultiTaskNet, example_inputs
 from .training import free_space_metrics, net_fns, predict_free_space, predict_keypoints
 
 TABLE3_METHODS = (
@@ -137,10 +137,11 @@ def balancing_row(multi: dict, single_kp: dict, single_fs: dict) -> dict:
 
 def cost_table(net_size, localizer_models, repeats: int = 20, threads: int | None = None) -> dict:
     """Table 4 on this CPU: parameters and median latency (batch 1, one person) of the
-    single-task networks, their sum (with the localizer), and the multi-task network."""
-    w, h = net_size
-    x = torch.rand(1, 3, h, w)
-    boxes = [torch.tensor([[0.3 * w, 0.2 * h, 0.45 * w, 0.8 * h]])]
+    single-task networks, their sum (with the localizer), and the multi-task network.
+
+    The networks see :func:`.models.example_inputs` (one frame at ``net_size`` = (w, h),
+    one person box), the inputs notebook 05 times them on."""
+    x, boxes = example_inputs("keypoints", net_size)  # the frame notebook 05 times
     mono, refiner = localizer_models
     tokens = torch.rand(1, 17, 3)
     feats = torch.rand(1, 34)

@@ -7,7 +7,7 @@ sits ``CAMERA_HEIGHT`` m above the floor, pitched slightly down (an L515 on a Mi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -23,6 +23,7 @@ FREE_SPACE_CLASSES = (FLOOR, REFLECTIVE, MARKING)  # the visible floor is free s
 CAMERA_HEIGHT = 1.0  # m
 CAMERA_PITCH_DEG = 6.0  # downwards
 PERSON_INSTANCE0 = 1000  # persons get instance ids 1000, 1001, ...
+MIN_CLEARANCE = 0.55  # m: no joint of a worker comes closer to the camera centre than this
 
 
 def camera_pose(height: float = CAMERA_HEIGHT, pitch_deg: float = CAMERA_PITCH_DEG):
@@ -200,6 +201,32 @@ def random_worker(rng, position, instance_id: int) -> Worker:
     return Worker(instance_id, shape, pose, joints, layout_keypoints(joints, COCO17))
 
 
+def keep_clear(worker: Worker, eye, min_clearance: float = MIN_CLEARANCE) -> Worker:
+    """Move ``worker`` straight away from the robot until no joint is within
+    ``min_clearance`` m of the camera centre ``eye`` (3,).
+
+    A worker placed 0.5 m away can otherwise swing an arm into the lens: a frame filled
+    by one limb, no depth return at all (the L515 sees nothing under 0.25 m) and a
+    "distance" of a few centimetres, outside the paper's 0.5-12 m. No random numbers are
+    drawn, so the rest of the scene is unchanged.
+    """
+    eye = np.asarray(eye, float)
+    pos = np.asarray(worker.pose.position, float)
+    direction = pos / max(np.linalg.norm(pos), 1e-9)
+    for _ in range(20):
+        joints = np.array(list(worker.joints.values()))
+        gap = min_clearance - np.linalg.norm(joints - eye, axis=1).min()
+        if gap <= 0:
+            break
+        pos = pos + direction * (gap + 0.02)
+        pose = replace(worker.pose, position=(float(pos[0]), float(pos[1])))
+        joints_d = body_joints(worker.shape, pose)
+        worker = Worker(
+            worker.instance_id, worker.shape, pose, joints_d, layout_keypoints(joints_d, COCO17)
+        )
+    return worker
+
+
 def warehouse_scene(
     rng: np.random.Generator, n_workers: int | None = None, hfov_deg: float = 56.0
 ) -> tuple[list, list[Worker]]:
@@ -208,6 +235,7 @@ def warehouse_scene(
     Workers are placed at distances 0.5-12 m and at bearings up to a few degrees beyond
     the half field of view ``hfov_deg / 2``, so some are very close, at the image edge or
     partly out of frame; some stand between racks, where the uprights and loads hide them.
+    No joint comes within ``MIN_CLEARANCE`` of the camera (:func:`keep_clear`).
     """
     half_aisle = rng.uniform(1.6, 2.6)
     prims = _floor(rng, half_aisle + 6, 26.0, 10)
@@ -258,7 +286,7 @@ def warehouse_scene(
         x, y = dist * np.sin(bearing), dist * np.cos(bearing)
         if rng.random() < 0.2:  # between the racks, partly hidden
             x = np.sign(x + 1e-9) * (half_aisle + rng.uniform(0.0, 0.5))
-        w = random_worker(rng, (x, y), PERSON_INSTANCE0 + k)
+        w = keep_clear(random_worker(rng, (x, y), PERSON_INSTANCE0 + k), (0.0, 0.0, CAMERA_HEIGHT))
         color = tuple(
             int(c)
             for c in rng.choice(

@@ -205,7 +205,8 @@ def ensure_twin(
 ) -> Path:
     """Generate the full-scale twin into ``data_dir`` unless a matching one is cached there."""
     data_dir = Path(data_dir)
-    config = {"version": 2, "n_frames": n_frames, "seed": seed, "scale": scale}
+    # version 3: the sim.body abduction fix (arms swing outward), workers kept clear of the lens
+    config = {"version": 3, "n_frames": n_frames, "seed": seed, "scale": scale}
     cfg_path = data_dir / "twin_config.json"
     if cfg_path.exists() and json.loads(cfg_path.read_text()) == config:
         return data_dir
