@@ -76,11 +76,28 @@ def test_fc7_is_torchvision_vgg19_classifier_5(tmp_path):
         torch.testing.assert_close(fx.VGG19FC7(path)(x), want)
 
 
-def test_feature_cache_is_keyed_by_images_and_weights(tmp_path):
+class _CountingNet(torch.nn.Module):
+    """A stand-in for VGG19FC7 (same call signature and output shape) that counts builds."""
+
+    built = 0
+
+    def __init__(self, weights_path=None, seed: int = 0):
+        super().__init__()
+        type(self).built += 1
+        torch.manual_seed(seed)
+        self.proj = torch.nn.Linear(3, 4096)
+
+    def forward(self, x):
+        return torch.relu(self.proj(x.mean((2, 3))))
+
+
+def test_feature_cache_is_keyed_by_images_and_weights(tmp_path, monkeypatch):
     import cv2
+    monkeypatch.setattr(fx, "VGG19FC7", _CountingNet)
+    _CountingNet.built = 0
     rng = np.random.default_rng(0)
     paths = []
-    for i in range(3):
+    for i in range(5):
         p = tmp_path / f"im{i}.png"
         cv2.imwrite(str(p), rng.integers(0, 255, (40, 40, 3), dtype=np.uint8))
         paths.append(p)
@@ -91,7 +108,17 @@ def test_feature_cache_is_keyed_by_images_and_weights(tmp_path):
     f1, i1 = fx.extract_fc7(paths, size=32, cache_dir=tmp_path / "c", batch_size=2)
     f2, i2 = fx.extract_fc7(paths, size=32, cache_dir=tmp_path / "c")
     assert not i1["cached"] and i2["cached"] and i1["weights"] == "random(seed=0)"
+    assert f1.shape == (5, 4096) and _CountingNet.built == 1  # the second call ran no network
     np.testing.assert_array_equal(f1, f2)
+    # several lists: one network for all the lists not cached yet, none when all are cached
+    lists = [paths[:2], paths, paths[3:]]
+    got = fx.extract_fc7_lists(lists, size=32, cache_dir=tmp_path / "c", batch_size=2)
+    assert [i["cached"] for _, i in got] == [False, True, False] and _CountingNet.built == 2
+    # per-image features whatever the list (up to float rounding of another batch split)
+    np.testing.assert_allclose(got[0][0], f1[:2], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(got[2][0], f1[3:], rtol=1e-5, atol=1e-6)
+    again = fx.extract_fc7_lists(lists, size=32, cache_dir=tmp_path / "c")
+    assert all(i["cached"] for _, i in again) and _CountingNet.built == 2
     cv2.imwrite(str(paths[0]), np.zeros((40, 40, 3), np.uint8))  # new content, new key
     assert fx.cache_key(paths, "random(seed=0)", 32) != k
     with pytest.raises(FileNotFoundError, match="nope.png"):
@@ -163,6 +190,15 @@ def test_score_medians_per_domain_and_location():
     s = score(y, y, y, y, dom, ["a", "b", "a", "b", "a", "c"])
     assert s["rmse"] == 0 and s["domains"]["indoor"]["median_translation_error_m"] == 0
     assert s["locations"]["c"]["n"] == 1
+    assert s["physical"]["translation_rmse_m"] == 0
+    # known answer in physical units: every camera centre off by (3, 4, 0) m, rotation exact
+    off = y + np.r_[0, 0, 0, 0, 3, 4, 0]
+    p = score(y, y, y, off, dom, dom)["physical"]
+    assert p["translation_rmse_m"] == pytest.approx(np.sqrt(25 / 3))
+    assert p["rotation_rmse"] == 0 and p["average_rmse"] == pytest.approx(np.sqrt(25 / 3) / 2)
+    d = score(y, y, y, y + np.r_[0, 0, 0, 0, 6, 0, 0] * (dom == "indoor")[:, None], dom, dom)
+    assert d["domains"]["indoor"]["physical"]["translation_rmse_m"] == pytest.approx(np.sqrt(12))
+    assert d["domains"]["outdoor"]["physical"]["translation_rmse_m"] == 0
 
 
 def test_pipeline_same_seed_same_metrics_and_learns():

@@ -147,18 +147,30 @@ def physical_errors(y, y_hat) -> tuple[np.ndarray, np.ndarray]:
     return translation_error(y[:, 4:], y_hat[:, 4:]), rotation_error_deg(y[:, :4], q_hat)
 
 
+def physical_rmse(y, y_hat) -> dict:
+    """Eq. 1 in physical units: RMSE of the 4 quaternion components as predicted (unitless),
+    of the 3 camera-centre coordinates (metres), and their mean (mixed units: a summary)."""
+    eq1 = pose_rmse_eq1(y[:, :4], y_hat[:, :4], y[:, 4:], y_hat[:, 4:])
+    return {"rotation_rmse": eq1["rotation_rmse"], "translation_rmse_m": eq1["translation_rmse"],
+            "average_rmse": eq1["average_rmse"]}
+
+
 def score(y_std, y_hat_std, y, y_hat, domains, locations) -> dict:
-    """Eq. 1 on standardised targets, and median errors per domain and per location."""
+    """Eq. 1 on standardised targets (the paper's score) and in physical units (``physical``,
+    overall and per domain), and median errors per domain and per location."""
     eq1 = pose_rmse_eq1(y_std[:, :4], y_hat_std[:, :4], y_std[:, 4:], y_hat_std[:, 4:])
     terr, rerr = physical_errors(y, y_hat)
     out = {"rmse": eq1["average_rmse"], "rotation_rmse": eq1["rotation_rmse"],
-           "translation_rmse": eq1["translation_rmse"], "domains": {}, "locations": {}}
+           "translation_rmse": eq1["translation_rmse"], "physical": physical_rmse(y, y_hat),
+           "domains": {}, "locations": {}}
     for key, labels in (("domains", np.asarray(domains)), ("locations", np.asarray(locations))):
         for lab in dict.fromkeys(labels.tolist()):
             m = labels == lab
             out[key][lab] = {"median_translation_error_m": float(np.median(terr[m])),
                              "median_rotation_error_deg": float(np.median(rerr[m])),
                              "n": int(m.sum())}
+            if key == "domains":
+                out[key][lab]["physical"] = physical_rmse(y[m], y_hat[m])
     out["errors"] = {"translation_m": terr, "rotation_deg": rerr}
     return out
 

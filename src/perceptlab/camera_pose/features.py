@@ -39,9 +39,11 @@ class VGG19FC7(torch.nn.Module):
         if weights_path is None:
             torch.manual_seed(seed)  # random weights: the same seed gives the same network
             net = torchvision.models.vgg19(weights=None)
-        else:
-            net = torchvision.models.vgg19(weights=None)
-            net.load_state_dict(torch.load(weights_path, map_location="cpu", weights_only=True))
+        else:  # built on the meta device: no time spent on a random init that is overwritten
+            with torch.device("meta"):
+                net = torchvision.models.vgg19(weights=None)
+            net.load_state_dict(torch.load(weights_path, map_location="cpu", weights_only=True),
+                                assign=True)
         self.features, self.avgpool = net.features, net.avgpool
         self.fc7 = net.classifier[:5]
         self.eval()
@@ -91,23 +93,47 @@ def extract_fc7(paths, *, size: int = 224, weights_path=None, seed: int = 0, bat
     same inputs reads it back instead of running the network. info: ``weights``, ``size``,
     ``cached`` (bool), ``key``.
     """
+    (feats, info), = extract_fc7_lists([paths], size=size, weights_path=weights_path, seed=seed,
+                                       batch_size=batch_size, cache_dir=cache_dir,
+                                       progress=progress)
+    return feats, info
+
+
+def extract_fc7_lists(lists, *, size: int = 224, weights_path=None, seed: int = 0,
+                      batch_size: int = 16, cache_dir=None, progress: bool = False) -> list:
+    """:func:`extract_fc7` for several image lists: ``[(feats, info), ...]`` in order.
+
+    Each list has its own cache file; the network (143 M parameters, seconds to build) is
+    built once, and only if some list is not in the cache.
+    """
     from tqdm.auto import tqdm
 
-    paths = [Path(p) for p in paths]
     wid = weights_id(weights_path, seed)
-    key = cache_key(paths, wid, size)
-    info = {"weights": wid, "size": size, "key": key, "cached": False}
-    file = Path(cache_dir) / f"vgg19_fc7_{key}.npy" if cache_dir is not None else None
-    if file is not None and file.exists():
-        feats = np.load(file)
-        if feats.shape == (len(paths), 4096):
+    out, todo = [], []
+    for paths in lists:
+        paths = [Path(p) for p in paths]
+        key = cache_key(paths, wid, size)
+        info = {"weights": wid, "size": size, "key": key, "cached": False}
+        file = Path(cache_dir) / f"vgg19_fc7_{key}.npy" if cache_dir is not None else None
+        feats = np.load(file) if file is not None and file.exists() else None
+        if feats is not None and feats.shape == (len(paths), 4096):
             info["cached"] = True
-            return feats, info
-    net = VGG19FC7(weights_path, seed)
-    feats = np.empty((len(paths), 4096), np.float32)
-    with torch.inference_mode():
-        for i in tqdm(range(0, len(paths), batch_size), desc="VGG19 fc7", disable=not progress):
-            feats[i:i + batch_size] = net(load_images(paths[i:i + batch_size], size)).numpy()
-    if file is not None:
-        save_with(file, lambda p: np.save(p, feats))
-    return feats, info
+        else:
+            feats = None
+            todo.append((len(out), paths, file))
+        out.append([feats, info])
+    if todo:
+        net = VGG19FC7(weights_path, seed)
+        bar = tqdm(total=sum(len(p) for _, p, _ in todo), desc="VGG19 fc7", disable=not progress)
+        for j, paths, file in todo:
+            feats = np.empty((len(paths), 4096), np.float32)
+            with torch.inference_mode():
+                for i in range(0, len(paths), batch_size):
+                    feats[i:i + batch_size] = net(load_images(paths[i:i + batch_size],
+                                                              size)).numpy()
+                    bar.update(len(paths[i:i + batch_size]))
+            if file is not None:
+                save_with(file, lambda p, f=feats: np.save(p, f))
+            out[j][0] = feats
+        bar.close()
+    return [tuple(o) for o in out]

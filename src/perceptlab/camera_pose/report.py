@@ -32,8 +32,10 @@ def set_metrics(res: dict) -> dict:
                                                           "median_rotation_error_deg")}
     out["locations"] = {loc: {k: v for k, v in s.items()} for loc, s in best["locations"].items()}
     out["models"] = {m: {k: res[m]["score"][k] for k in ("rmse", "rotation_rmse",
-                                                          "translation_rmse", "domains")}
+                                                          "translation_rmse", "physical",
+                                                          "domains")}
                      for m in MODELS}
+    out["physical_rmse"] = {m: res[m]["score"]["physical"] for m in MODELS}
     return out
 
 
