@@ -164,3 +164,41 @@ def test_twin_is_deterministic_and_splits_by_identity():
     assert set(s.values()) == {"train", "valid", "test"} and len(s) == 10
     with pytest.raises(ValueError, match="at least 3"):
         split_identities(range(2))
+
+
+def test_best_pairs_ranks_the_dual_grid_on_validation():
+    from perceptlab.person.experiments import best_pairs
+
+    val = {"0.2": {"orientation_mae_deg": 30.0, "posture_bacc": 0.90},
+           "0.5": {"orientation_mae_deg": 20.0, "posture_bacc": 0.80},
+           "0.8": {"orientation_mae_deg": 10.0, "posture_bacc": 0.70},
+           "0.9": {"orientation_mae_deg": 12.0, "posture_bacc": 0.85}}
+    # rank sums O + P: 4+1, 3+3, 1+4, 2+2 -> 0.9 first, then the tie 0.2 / 0.8 in grid order
+    assert best_pairs(val) == [(0.9, 0.1), (0.2, 0.8)]
+    assert best_pairs(val, k=1) == [(0.9, 0.1)]
+    with pytest.raises(ValueError, match="empty"):
+        best_pairs({})
+
+
+def test_spread_and_error_per_task_known_values():
+    from perceptlab.person.evaluation import spread_and_error, uncertainty_summary
+
+    data = {"x": torch.zeros(4, 1, 2, 2), "person": torch.tensor([1, 1, 0, 1]),
+            "posture": torch.tensor([0, 2, -1, -1]),
+            "orientation": torch.tensor([float("nan"), float("nan"), float("nan"), 350.0])}
+    mc = {"person_mean": np.array([0.9, 0.6, 0.2, 0.5]),
+          "person_std": np.array([0.05, 0.3, 0.1, 0.2]),
+          "posture_mean": np.array([[0.7, 0.2, 0.1], [0.5, 0.1, 0.4], [1, 0, 0], [1, 0, 0]]),
+          "posture_std": np.array([0.1, 0.3, 0.0, 0.0]),
+          "orientation_mean_deg": np.array([0.0, 0.0, 0.0, 10.0]),
+          "orientation_spread_deg": np.array([1.0, 2.0, 3.0, 4.0])}
+    pairs = spread_and_error(mc, data)
+    assert np.allclose(pairs["person"][1], [0.1, 0.4, 0.2, 0.5])
+    assert np.allclose(pairs["posture"][0], [0.1, 0.3]) and np.allclose(pairs["posture"][1],
+                                                                          [0.3, 0.6])
+    assert np.allclose(pairs["orientation"][0], [4.0]) and np.allclose(pairs["orientation"][1],
+                                                                         [20.0])  # wraps
+    s = uncertainty_summary(pairs)
+    assert s["person"]["spearman_spread_error"] == pytest.approx(0.8)  # ranks 1423 vs 1324
+    assert s["orientation"]["spearman_spread_error"] is None and s["orientation"]["n"] == 1
+    assert s["posture"]["mean_error"] == pytest.approx(0.45)

@@ -132,6 +132,52 @@ def dropout_sampling(model, x: torch.Tensor, n_samples: int = 20, seed: int = 0)
     return res
 
 
+def spread_and_error(mc: dict, data) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per task, (spread, error) of the dropout-sampling result ``mc`` of ``data`` on the
+    samples labelled for the task:
+
+    - orientation: circular spread [deg] against the absolute angular error of the
+      circular mean [deg];
+    - person: std of the person probability against |mean probability - label|;
+    - posture: std of the winning class's probability against 1 - the mean probability
+      of the true class.
+    """
+    from perceptlab.metrics import angular_error_deg
+
+    out = {}
+    if "orientation_mean_deg" in mc and task_mask(data, "orientation").any():
+        sel = task_mask(data, "orientation").numpy()
+        err = angular_error_deg(mc["orientation_mean_deg"][sel], data["orientation"].numpy()[sel])
+        out["orientation"] = (mc["orientation_spread_deg"][sel], np.asarray(err, float))
+    if "person_mean" in mc:
+        y = data["person"].numpy()
+        out["person"] = (mc["person_std"], np.abs(mc["person_mean"] - y))
+    if "posture_mean" in mc and task_mask(data, "posture").any():
+        sel = task_mask(data, "posture").numpy()
+        y = data["posture"].numpy()[sel]
+        p_true = mc["posture_mean"][sel][np.arange(len(y)), y]
+        out["posture"] = (mc["posture_std"][sel], 1.0 - p_true)
+    return out
+
+
+def uncertainty_summary(pairs: dict) -> dict[str, dict]:
+    """Per task: number of samples, mean spread, mean error and Spearman's rho between
+    spread and error (None where it is undefined: fewer than 3 samples or a constant)."""
+    from scipy.stats import spearmanr
+
+    out = {}
+    for task, (spread, err) in pairs.items():
+        rho = None
+        if len(err) > 2 and np.ptp(spread) > 0 and np.ptp(err) > 0:
+            r = float(spearmanr(spread, err).statistic)
+            rho = r if np.isfinite(r) else None
+        n = int(len(err))
+        out[task] = {"n": n, "mean_spread": float(np.mean(spread)) if n else None,
+                     "mean_error": float(np.mean(err)) if n else None,
+                     "spearman_spread_error": rho}
+    return out
+
+
 # --------------------------------------------------------------------------- detection
 
 

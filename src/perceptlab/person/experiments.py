@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+from scipy.stats import rankdata
 from tqdm.auto import tqdm
 
 from .data import stack_records
@@ -61,17 +63,38 @@ def single_task_baselines(backbones, cache: SplitCache, base: TrainConfig, *, si
 
 
 def dual_task_grid(cache: SplitCache, base: TrainConfig, lambdas_o, *, ckpt=None,
-                   device="cpu") -> dict:
-    """Fig. 6: orientation + posture with Eq. 1 weights, lambda_P = 1 - lambda_O."""
-    out = {}
+                   device="cpu", return_val: bool = False):
+    """Fig. 6: orientation + posture with Eq. 1 weights, lambda_P = 1 - lambda_O.
+
+    Returns {"lambda_O": test metrics}; with ``return_val`` also the same dict of the
+    chosen epochs' validation metrics (what :func:`best_pairs` ranks).
+    """
+    out, val = {}, {}
+    keys = ("orientation_mae_deg", "posture_bacc")
     for lo in tqdm(lambdas_o, desc="dual-task grid"):
         w = eq2_weights(lo, 1 - lo, 0.0)
         cfg = replace(base, tasks=("posture", "orientation"),
                       weights=(("posture", w["posture"]), ("orientation", w["orientation"])))
-        _, m = run_one(cfg, cache, ckpt, device)
-        out[f"{lo:g}"] = {"orientation_mae_deg": m["orientation_mae_deg"],
-                          "posture_bacc": m["posture_bacc"]}
-    return out
+        res, m = run_one(cfg, cache, ckpt, device)
+        out[f"{lo:g}"] = {k: m[k] for k in keys}
+        val[f"{lo:g}"] = {k: res.val[k] for k in keys if k in res.val}
+    return (out, val) if return_val else out
+
+
+def best_pairs(dual_val: dict, k: int = 2) -> list[tuple[float, float]]:
+    """Section V-D: the ``k`` best (lambda_O, lambda_P) ratios of the dual-task grid, by
+    the sum of their per-task ranks on validation (orientation MAE, posture bAcc; ties
+    keep the grid's order). The paper found {0.8, 0.2} and {0.9, 0.1}."""
+    keys = list(dual_val)
+    if not keys:
+        raise ValueError("best_pairs: the dual-task grid is empty")
+    total = np.zeros(len(keys))
+    for key, mode in (("orientation_mae_deg", "min"), ("posture_bacc", "max")):
+        v = np.array([dual_val[q].get(key, np.nan) for q in keys], float)
+        v = np.where(np.isnan(v), np.inf if mode == "min" else -np.inf, v)
+        total += rankdata(v if mode == "min" else -v)
+    order = np.argsort(total, kind="stable")[:k]
+    return [(float(keys[i]), round(1.0 - float(keys[i]), 10)) for i in order]
 
 
 def triple_task_grid(cache: SplitCache, base: TrainConfig, pairs, lambdas_i, *, ckpt=None,
@@ -98,12 +121,15 @@ def pick_by_val_ranks(val: dict) -> str:
 
 
 def weighting_comparison(cache: SplitCache, base: TrainConfig, methods: dict, *, ckpt=None,
-                         device="cpu") -> tuple[dict, dict]:
-    """Section V-C: automatic weightings.
+                         device="cpu", epochs: int | None = None) -> tuple[dict, dict]:
+    """Section V-C: automatic weightings (``epochs`` overrides the base config's; DWA
+    needs three or more, it weighs equally for the first two).
 
     Returns ({method: test metrics}, {method: task weights per epoch}).
     """
     out, weights = {}, {}
+    if epochs is not None:
+        base = replace(base, epochs=int(epochs))
     for name, hyper in tqdm(methods.items(), desc="automatic weighting"):
         cfg = replace(base, tasks=TASKS, weighting=name, weights=None,
                       hyper=tuple(sorted(hyper.items())))

@@ -56,7 +56,7 @@ class TwinConfig:
     min_distance: float = 1.0
     max_distance: float = 10.0
     n_frames: int = 12              # full frames (test persons, supermarket)
-    version: int = 1                # bump when the generator changes
+    version: int = 2                # bump when the generator changes (2: limbs abduct outward)
 
 
 # the full-profile twin of notebook 04 (sized for ~8 minutes on two CPU cores)

@@ -111,21 +111,45 @@ def det_figure(curves: dict):
     return fig
 
 
-def uncertainty_figure(spread, error, n_bins: int = 5):
-    """Dropout-sampling spread against the orientation error, scatter and binned means."""
-    fig, ax = plt.subplots(figsize=(5, 3.6))
+def uncertainty_figure(spread, error, n_bins: int = 5, *, ax=None,
+                       xlabel="predictive spread (circular std) [deg]",
+                       ylabel="absolute orientation error [deg]"):
+    """Dropout-sampling spread against the error, scatter and binned means."""
+    spread, error = np.asarray(spread, float), np.asarray(error, float)
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(5, 3.6))
     ax.scatter(spread, error, s=6, alpha=0.5)
-    q = np.quantile(spread, np.linspace(0, 1, n_bins + 1))
-    mids, means = [], []
-    for lo, hi in zip(q[:-1], q[1:]):
-        sel = (spread >= lo) & (spread <= hi)
-        if sel.any():
-            mids.append(spread[sel].mean())
-            means.append(error[sel].mean())
-    ax.plot(mids, means, "ro-", label="binned mean")
-    ax.set_xlabel("predictive spread (circular std) [deg]")
-    ax.set_ylabel("absolute orientation error [deg]")
-    ax.legend()
+    if spread.size:
+        q = np.quantile(spread, np.linspace(0, 1, n_bins + 1))
+        mids, means = [], []
+        for lo, hi in zip(q[:-1], q[1:]):
+            sel = (spread >= lo) & (spread <= hi)
+            if sel.any():
+                mids.append(spread[sel].mean())
+                means.append(error[sel].mean())
+        ax.plot(mids, means, "ro-", label="binned mean")
+        ax.legend(fontsize=7)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    return fig if fig is not None else ax.figure
+
+
+UNCERTAINTY_LABELS = {
+    "orientation": ("circular spread [deg]", "orientation error [deg]"),
+    "posture": ("std of the winning class prob.", "1 - mean prob. of true class"),
+    "person": ("std of the person prob.", "|mean person prob. - label|"),
+}
+
+
+def uncertainty_panels(pairs: dict, n_bins: int = 5):
+    """One spread-against-error panel per task (``pairs``: task -> (spread, error))."""
+    fig, axes = plt.subplots(1, len(pairs), figsize=(4.2 * len(pairs), 3.4), squeeze=False)
+    for ax, (task, (spread, err)) in zip(axes[0], pairs.items()):
+        xl, yl = UNCERTAINTY_LABELS.get(task, ("spread", "error"))
+        uncertainty_figure(spread, err, n_bins, ax=ax, xlabel=xl, ylabel=yl)
+        ax.set_title(task)
+    fig.tight_layout()
     return fig
 
 
