@@ -154,3 +154,21 @@ def test_stubs_load_and_split_by_identity():
         assert cats, split
     assert not (ids["train"] & ids["valid"]) and not (ids["train"] & ids["test"])
     assert not (ids["valid"] & ids["test"])
+
+
+def test_orientation_mask_mismatch_and_bad_roi(tmp_path):
+    jp = _or(tmp_path)
+    patches = tmp_path / "training" / "small_patches" / "p7"
+    nicr.write_mask_png(patches / f"{jp.stem}_Mask.png", np.ones((4, 3), bool))
+    with pytest.raises(nicr.DatasetFormatError, match=r"_Depth.pgm: patch \(5, 3\) / mask"):
+        nicr.load_orientation(tmp_path, "train")
+    obj = json.loads(jp.read_text())
+    obj["ROI_x"] = {"small": [5, 2]}
+    jp.write_text(json.dumps(obj, indent=2))
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 3: ROI_x must hold"):
+        nicr.load_orientation(tmp_path, "train")
+    obj.pop("ROI_x")
+    obj["Degree"] = "north"
+    jp.write_text(json.dumps(obj, indent=2))
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 2: 'Degree' has the"):
+        nicr.load_orientation(tmp_path, "train")
