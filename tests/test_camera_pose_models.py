@@ -262,3 +262,15 @@ def test_claims_follow_the_numbers():
     drift = {"set1": _fake(0.5, 0.4, 0.1), "set2": _fake(0.5, 0.4, 0.2),
              "set3": _fake(0.5, 0.4, 0.1)}
     assert [c["reproduced"] for c in check_claims(drift)] == [True, True, False]
+
+
+def test_table1_rows_name_sweep_variants_apart():
+    from perceptlab.camera_pose.report import table1_rows
+    base = {"rot_filters": (32, 32, 16, 16), "trans_filters": (32, 16, 32, 16),
+            "activation": "tanh+relu+linear", "n_dense": 4}
+    entries = [{"config": c, "name": "tanh+relu+linear/4", "val_rmse": 0.5,
+                "score": {"rmse": r}} for c, r in ((base, 0.61), ({**base, "filter_size": (1, 2)},
+                                                               0.72))]
+    rows = table1_rows({"set1": {"combined": entries}})
+    assert len({r["quantity"] for r in rows}) == 2 and [r["ours"] for r in rows] == [0.61, 0.72]
+    assert all(r["paper"] == 0.474 for r in rows) and "size 1x2" in rows[1]["quantity"]

@@ -43,8 +43,15 @@ def table1_rows(results: dict) -> list[dict]:
     """Table 1: combined-domain model, test Eq. 1 RMSE per set and configuration."""
     rows = []
     for name, res in results.items():
+        seen = set()
         for entry in res["combined"]:
-            rows.append({"quantity": f"Table 1 {name} {entry['name']} (combined, test RMSE)",
+            cfg, label = entry["config"], entry["name"]
+            if label in seen:  # a sweep variant of a configuration already listed: say which
+                label += (f" filters {'-'.join(map(str, cfg.get('rot_filters', ())))}/"
+                          f"{'-'.join(map(str, cfg.get('trans_filters', ())))} size "
+                          f"{'x'.join(map(str, cfg.get('filter_size', (2, 2))))}")
+            seen.add(entry["name"])
+            rows.append({"quantity": f"Table 1 {name} {label} (combined, test RMSE)",
                          "paper": PAPER_TABLE1[name].get(entry["name"]),
                          "ours": round(entry["score"]["rmse"], 3),
                          "note": f"val RMSE {entry['val_rmse']:.3f}; filter size "
