@@ -126,3 +126,23 @@ def test_time_models_counts_flops_once_per_model(monkeypatch):
     assert rows[0]["flops"] == rows[1]["flops"] == 2 * 3 * 8 * 4
     # a count passed in is used as is
     assert pf.profile_model(nn.Linear(8, 4), x, repeats=1, flops=10)["gflops"] == 1e-8
+
+
+def test_time_models_budget_counts_flops_in_the_sizing_call(monkeypatch):
+    from perceptlab import profiling as pf
+
+    calls, forwards = [], []
+    real = pf.count_flops
+    monkeypatch.setattr(pf, "count_flops", lambda m, x: calls.append(1) or real(m, x))
+
+    class Lin(nn.Linear):
+        def forward(self, x):
+            forwards.append(1)
+            return super().forward(x)
+
+    x = torch.randn(3, 8)
+    rows = su.time_models({"lin": lambda: Lin(8, 4)}, {"lin": x}, threads=(1, 2), peak={},
+                          warmup=1, repeats=2, budget_s=10.0, min_repeats=1)
+    assert calls == [1] and all(r["flops"] == 2 * 3 * 8 * 4 for r in rows)
+    # setting 1: the counted sizing call + 2 repeats; setting 2: a sizing call + 2 repeats
+    assert len(forwards) == 3 + 3 and [r["repeats"] for r in rows] == [2, 2]

@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterable, Mapping
 
 from torch import nn
 
+from . import profiling as _pf
 from .profiling import count_parameters, interleaved_latency, measure_latency, profile_model
 
 __all__ = ["ROW_COLUMNS", "backbone_summary", "fps_sweep", "multi_vs_single", "rows_markdown",
@@ -97,24 +98,36 @@ def time_models(
             built[name] = models[name]()
         key = "cuda" if device == "cuda" else str(t)
         n_rep, n_warm = repeats, warmup
+        known = next((r["flops"] for r in rows if r["model"] == name), None)
         if budget_s is not None and warmup > 0:
-            first = _first_call_s(built[name], inputs[name], t, device)
+            # the first warm-up call is timed to size the repeats; on a model's first
+            # setting that call is the FLOP count (the same kernels, one pass fewer)
+            first, counted = _first_call_s(built[name], inputs[name], t, device,
+                                           count_flops=known is None)
+            known = counted if known is None else known
             n_rep = max(min_repeats, min(repeats, int(budget_s / max(first, 1e-6))))
             n_warm = warmup - 1
-        known = next((r["flops"] for r in rows if r["model"] == name), None)
         rows.append(profile_model(built[name], inputs[name], threads=t, device=device,
                                   warmup=n_warm, repeats=n_rep, peak_gflops=peak.get(key),
                                   name=name, flops=known))
     return rows
 
 
-def _first_call_s(model: nn.Module, x, threads, device) -> float:
-    """Seconds of one (warm-up) call of ``model`` on ``x`` with ``threads`` on ``device``."""
+def _first_call_s(model: nn.Module, x, threads, device, count_flops: bool = False):
+    """``(seconds, flops)`` of one (warm-up) call of ``model`` on ``x`` with ``threads`` on
+    ``device``; with ``count_flops`` the call runs under the FLOP counter (``flops`` is None
+    otherwise), whose bookkeeping makes it a little slower: a cautious size for the repeats."""
     model.to(device).eval()
     args = x if isinstance(x, tuple) else (x,)
     args = tuple(a.to(device) if hasattr(a, "to") else a for a in args)
-    return measure_latency(lambda: model(*args), warmup=0, repeats=1, threads=threads,
-                           device=device)["median_ms"] / 1e3
+    out = []
+
+    def call():
+        out.append(_pf.count_flops(model, args) if count_flops else model(*args))
+
+    sec = measure_latency(call, warmup=0, repeats=1, threads=threads,
+                          device=device)["median_ms"] / 1e3
+    return sec, (int(out[0]) if count_flops else None)
 
 
 def backbone_summary(rows: list[dict]) -> dict[str, dict]:
