@@ -145,3 +145,13 @@ def test_monoloco_learns_distance_from_scale_and_is_seeded():
         preds.append(predict(m, x))
     np.testing.assert_array_equal(preds[0], preds[1])
     assert np.mean(np.abs(preds[0] - d)) < 0.5 * np.mean(np.abs(d.mean() - d))
+
+
+def test_errors_by_range_bins_and_depth_share():
+    from perceptlab.warehouse.localization import errors_by_range
+
+    gt = np.array([1.0, 2.0, 4.0, 10.0, 11.0])
+    rows = errors_by_range(gt, {"a": gt + [0.5, 0.1, 1.0, 2.0, 0.0]}, np.array([3, 0, 2, 0, 0]))
+    assert [(r["lo"], r["n"]) for r in rows] == [(0, 2), (3, 1), (9, 2)]  # 6-9 m empty: left out
+    assert [r["with_depth"] for r in rows] == [0.5, 1.0, 0.0]
+    assert [r["mae_a"] for r in rows] == pytest.approx([0.3, 1.0, 1.0])

@@ -251,3 +251,22 @@ def mirror(keypoints: np.ndarray, boxes: np.ndarray, camera) -> tuple[np.ndarray
     b = np.asarray(boxes, float)
     b = np.stack([2 * camera.cx - b[:, 2], b[:, 1], 2 * camera.cx - b[:, 0], b[:, 3]], 1)
     return kp, b
+
+
+def errors_by_range(d_gt, preds: dict, n_depth, edges=(0.0, 3.0, 6.0, 9.0, np.inf)) -> list:
+    """mAE per true-distance bin (a finer cut of Table 1): one row per bin ``(lo, hi]`` with
+    ``n``, ``with_depth`` (share of detections with at least one validated depth point,
+    from ``n_depth`` (N,)) and ``mae_<name>`` for every prediction in ``preds``
+    (name -> (N,)). Empty bins are left out."""
+    d_gt, n_depth = np.asarray(d_gt, float), np.asarray(n_depth)
+    rows = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (d_gt > lo) & (d_gt <= hi)
+        if not sel.any():
+            continue
+        row = {"lo": float(lo), "hi": float(hi), "n": int(sel.sum()),
+               "with_depth": float((n_depth[sel] > 0).mean())}  # fmt: skip
+        for name, p in preds.items():
+            row[f"mae_{name}"] = mae(d_gt[sel], np.asarray(p, float)[sel])
+        rows.append(row)
+    return rows
