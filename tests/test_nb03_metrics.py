@@ -15,6 +15,8 @@ def test_nb03_metrics(notebook_metrics):
         assert any("RANDOMLY" in n for n in m["notes"])
     assert x["lsa_components"] == 9 and 0 < x["lsa_energy"] <= 1
     assert x["feature_size"] == 64 and x["n_train_per_set"] == 20 and x["n_test_per_domain"] == 6
+    # what was scaled from the paper is said in the notes
+    assert any("64x64" in n for n in m["notes"]) and any("scaled by 0.01" in n for n in m["notes"])
     for s in SETS:
         block = x[s]
         for k in ("single_model_rmse", "ensemble_a_rmse", "ensemble_b_rmse"):
@@ -23,6 +25,11 @@ def test_nb03_metrics(notebook_metrics):
             t = block[dom]["median_translation_error_m"]
             r = block[dom]["median_rotation_error_deg"]
             assert 0 <= t < 2000 and 0 <= r <= 180, (s, dom, t, r)
+        # Eq. 1 also in physical units, per model and per domain
+        assert set(block["physical_rmse"]) == {"single", "ensemble_a", "ensemble_b"}
+        for dom in ("indoor", "outdoor"):
+            phys = block["models"]["ensemble_b"]["domains"][dom]["physical"]
+            assert phys["translation_rmse_m"] >= 0 and phys["rotation_rmse"] >= 0
         # the Map twin has four locations, the Dome one
         assert {"Dome", "nadir_square", "stadthaus", "rathaus", "obelisk_square"} <= set(
             block["locations"])
