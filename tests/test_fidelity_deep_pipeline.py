@@ -87,6 +87,22 @@ def test_svr_adapter_scores_the_same_rows(stub_ds, tmp_path):
         run_svr(stub_ds, sp, X, label="x")
 
 
+def test_flights_in_worker_processes_give_the_same_arrays(stub_ds, tmp_path):
+    """processes=2 computes the uncached flows and features one flight per worker; the
+    arrays (and the caches they leave) are those of the single-process run."""
+    from perceptlab.fidelity.deep_svr import svr_features
+
+    ds2 = load_deep_dataset(STUB, tmp_path / "flow", processes=2)
+    for k, v in stub_ds.inputs.items():
+        np.testing.assert_array_equal(ds2.inputs[k], v, err_msg=k)
+    assert (tmp_path / "flow" / stub_ds.names[1] / "inputs.npz").exists()
+    X2 = svr_features(ds2, tmp_path / "feat", processes=2)
+    np.testing.assert_array_equal(X2, svr_features(stub_ds, tmp_path / "feat1"))
+    np.testing.assert_array_equal(svr_features(ds2, tmp_path / "feat"), X2)  # cached
+    with pytest.raises(ValueError, match="'processes'"):
+        load_deep_dataset(STUB, tmp_path / "flow", processes=0)
+
+
 def test_splits_by_flight_or_by_blocks_of_time():
     seq = np.repeat([0, 1, 2, 3], 10)
     sp = split_by_sequence(seq)

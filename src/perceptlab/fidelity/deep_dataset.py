@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from perceptlab.fidelity.flow import sequence_inputs
+from perceptlab.fidelity.deep_workers import inputs_job
+from perceptlab.fidelity.flow import cached_sequence_inputs, sequence_inputs
 from perceptlab.fidelity.labels import error_rate_labels
 from perceptlab.fidelity.odometry import run_on_sequence
 from perceptlab.fidelity.regressors import contiguous_splits
@@ -78,11 +79,35 @@ def imu_per_image(frame_t, imu_t, imu_values) -> np.ndarray:
     return out
 
 
+def _all_inputs(seqs, cache_dirs, size, processes: int, progress: bool) -> list[dict]:
+    """:func:`sequence_inputs` of every sequence; the uncached ones one per worker process
+    when ``processes`` > 1 (Farneback runs on one core; the result does not depend on it)."""
+    out = [cached_sequence_inputs(sq.rgb_files, c, size=size) for sq, c in zip(seqs, cache_dirs)]
+    todo = [i for i, o in enumerate(out) if o is None]
+    if processes > 1 and len(todo) > 1:
+        import multiprocessing as mp
+
+        from tqdm.auto import tqdm
+
+        jobs = [([str(f) for f in seqs[i].rgb_files], str(cache_dirs[i]), size) for i in todo]
+        with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
+            done = tqdm(pool.imap(inputs_job, jobs), total=len(jobs), disable=not progress,
+                        desc=f"flow ({len(jobs)} sequences, {processes} processes)")
+            for i, arrays in zip(todo, done):
+                out[i] = arrays
+    else:
+        for i in todo:
+            out[i] = sequence_inputs(seqs[i].rgb_files, cache_dirs[i], size=size,
+                                     progress=progress)
+    return out
+
+
 def load_deep_dataset(data_dir, cache_root, *, size=(64, 48), max_dt: float = 0.02,
-                      progress: bool = False) -> DeepDataset:
+                      progress: bool = False, processes: int = 1) -> DeepDataset:
     """One row per labelled image of every sequence under ``data_dir`` (see module doc).
 
-    ``cache_root``/<sequence name> holds each sequence's flow cache. An image is labelled
+    ``cache_root``/<sequence name> holds each sequence's flow cache; sequences whose cache
+    is missing are computed ``processes`` at a time. An image is labelled
     when its timestamp associates (within ``max_dt`` s) with an estimate pose that itself
     associates with the ground truth. Sequences without an IMU stream get zeros (and a
     single column) so the recurrent models still run on image inputs.
@@ -90,19 +115,23 @@ def load_deep_dataset(data_dir, cache_root, *, size=(64, 48), max_dt: float = 0.
     roots = flight_dirs(data_dir)
     if not roots:
         raise FileNotFoundError(f"no sequence (folder with rgb.txt) under {data_dir}")
-    parts = []
-    for s, root in enumerate(roots):
-        sq = load_sequence(root, max_dt=max_dt)
+    if isinstance(processes, bool) or not isinstance(processes, int | np.integer) \
+            or processes < 1:
+        raise ValueError(f"parameter 'processes' must be a positive integer, got {processes!r}")
+    seqs = [load_sequence(root, max_dt=max_dt) for root in roots]
+    for root, sq in zip(roots, seqs):  # before any flow is computed
         if sq.groundtruth is None:
             raise FileNotFoundError(f"{root}: needs groundtruth.txt for labels")
+    flows = _all_inputs(seqs, [Path(cache_root) / root.name for root in roots], size,
+                        int(processes), progress)
+    parts = []
+    for s, (root, sq, inp) in enumerate(zip(roots, seqs, flows)):
         # a real TUM sequence has no estimate: run the notebook 01 odometry on it
         est = sq.estimate if sq.estimate is not None else run_on_sequence(sq)[0]
         lab = error_rate_labels(est, sq.groundtruth, max_dt=max_dt)
         fi, li = associate(sq.frame_t, lab.t, max_dt)
         if len(fi) < 2:
             raise ValueError(f"{root}: fewer than 2 images have labels")
-        inp = sequence_inputs(sq.rgb_files, Path(cache_root) / root.name, size=size,
-                              progress=progress)
         if sq.imu is not None:
             imu, cols = imu_per_image(sq.frame_t, sq.imu.t, sq.imu.values), sq.imu.columns
         else:

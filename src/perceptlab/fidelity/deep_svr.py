@@ -11,53 +11,53 @@ label the paper's SVR used (the mean of the per-axis rates).
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from perceptlab.fidelity.deep_baselines import BaselineResult
 from perceptlab.fidelity.deep_dataset import DeepDataset
 from perceptlab.fidelity.deep_eval import regression_scores
-from perceptlab.fidelity.features import image_features
+from perceptlab.fidelity.deep_workers import features_job, features_key
 from perceptlab.fidelity.regressors import make_regressor
-from perceptlab.io import atomic_path, write_json
 
 __all__ = ["svr_features", "run_svr"]
 
 
-def svr_features(ds: DeepDataset, cache_root, progress: bool = False) -> np.ndarray:
+def svr_features(ds: DeepDataset, cache_root, progress: bool = False,
+                 processes: int = 1) -> np.ndarray:
     """(N, D) classical features of every row's image, cached in
-    ``cache_root/<sequence>/features.npz`` (keyed by the image names and sizes)."""
-    from tqdm.auto import tqdm
-
-    blocks = []
+    ``cache_root/<sequence>/features.npz`` (keyed by the image names and sizes); sequences
+    without a valid cache are computed ``processes`` at a time (one per worker)."""
+    blocks, todo = {}, []
     for s, name in enumerate(ds.names):
         rows = np.flatnonzero(ds.seq == s)
         files = [ds.rgb_files[i] for i in rows]
-        key = {"version": 1, "sha1": hashlib.sha1("".join(
-            f"{f.name}:{f.stat().st_size}\n" for f in files).encode()).hexdigest()}
         folder = Path(cache_root) / name
         npz, cfg = folder / "features.npz", folder / "features.json"
-        if npz.exists() and cfg.exists() and json.loads(cfg.read_text()) == key:
+        if npz.exists() and cfg.exists() and json.loads(cfg.read_text()) == features_key(files):
             with np.load(npz) as z:
-                blocks.append((rows, z["features"]))
-            continue
-        feats = []
-        for f in tqdm(files, desc=f"features {name}", disable=not progress, leave=False):
-            img = cv2.imread(str(f), cv2.IMREAD_COLOR)
-            if img is None:
-                raise ValueError(f"cannot read image {f}")
-            feats.append(image_features(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)))
-        feats = np.asarray(feats, dtype=np.float64)
-        with atomic_path(npz) as tmp:
-            np.savez(tmp, features=feats)
-        write_json(cfg, key)
-        blocks.append((rows, feats))
+                blocks[s] = (rows, z["features"])
+        else:
+            todo.append((s, rows, files, folder))
+    if processes > 1 and len(todo) > 1:
+        import multiprocessing as mp
+
+        from tqdm.auto import tqdm
+
+        jobs = [([str(f) for f in files], str(folder), False, "") for _, _, files, folder in todo]
+        with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
+            done = tqdm(pool.imap(features_job, jobs), total=len(jobs), disable=not progress,
+                        desc=f"features ({len(jobs)} sequences, {processes} processes)")
+            for (s, rows, _, _), feats in zip(todo, done):
+                blocks[s] = (rows, feats)
+    else:
+        for s, rows, files, folder in todo:
+            blocks[s] = (rows, features_job((files, folder, progress,
+                                              f"features {ds.names[s]}")))
     out = np.zeros((len(ds), blocks[0][1].shape[1]))
-    for rows, feats in blocks:
+    for rows, feats in blocks.values():
         out[rows] = feats
     return out
 

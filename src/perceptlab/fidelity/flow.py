@@ -29,7 +29,7 @@ from perceptlab.io import atomic_path, write_json
 __all__ = [
     "FARNEBACK_MATLAB_DEFAULTS", "INPUT_SIZE", "SOURCES", "REDUCTIONS", "farneback_flow",
     "to_gray", "flow_to_hsv", "flow_frobenius_norm", "reduce_to_input", "InputNormalizer",
-    "sequence_inputs",
+    "sequence_inputs", "cached_sequence_inputs",
 ]
 
 # MATLAB R2017 ``opticalFlowFarneback`` defaults, mapped onto cv2.calcOpticalFlowFarneback:
@@ -165,6 +165,26 @@ def _cache_key(image_paths: Sequence[Path], params: dict, size: tuple[int, int])
             "size": list(size), "n_frames": len(image_paths), "images_sha1": h.hexdigest()}
 
 
+def cached_sequence_inputs(image_paths: Sequence[str | Path], cache_dir: str | Path, *,
+                           size: tuple[int, int] = INPUT_SIZE,
+                           **farneback) -> dict[str, np.ndarray] | None:
+    """The arrays of :func:`sequence_inputs` if its cache in ``cache_dir`` is valid for
+    these frames and parameters, else None (nothing is computed or written)."""
+    paths = [Path(p) for p in image_paths]
+    if len(paths) < 2:
+        raise ValueError(f"need at least 2 frames for flow, got {len(paths)}")
+    key = _cache_key(paths, {**FARNEBACK_MATLAB_DEFAULTS, **farneback}, size)
+    npz, cfg = Path(cache_dir) / "inputs.npz", Path(cache_dir) / "config.json"
+    if npz.exists() and cfg.exists():
+        try:
+            if json.loads(cfg.read_text()) == key:
+                with np.load(npz) as z:
+                    return {k: z[k] for k in z.files}
+        except (OSError, ValueError):
+            pass  # unreadable cache: rebuild it
+    return None
+
+
 def sequence_inputs(image_paths: Sequence[str | Path], cache_dir: str | Path, *,
                     size: tuple[int, int] = INPUT_SIZE, progress: bool = False,
                     **farneback) -> dict[str, np.ndarray]:
@@ -186,19 +206,13 @@ def sequence_inputs(image_paths: Sequence[str | Path], cache_dir: str | Path, *,
     else rebuilt. Both are written atomically.
     """
     paths = [Path(p) for p in image_paths]
-    if len(paths) < 2:
-        raise ValueError(f"need at least 2 frames for flow, got {len(paths)}")
+    cached = cached_sequence_inputs(paths, cache_dir, size=size, **farneback)
+    if cached is not None:
+        return cached
     params = {**FARNEBACK_MATLAB_DEFAULTS, **farneback}
     key = _cache_key(paths, params, size)
     cache_dir = Path(cache_dir)
     npz, cfg = cache_dir / "inputs.npz", cache_dir / "config.json"
-    if npz.exists() and cfg.exists():
-        try:
-            if json.loads(cfg.read_text()) == key:
-                with np.load(npz) as z:
-                    return {k: z[k] for k in z.files}
-        except (OSError, ValueError):
-            pass  # unreadable cache: rebuild it
     from tqdm.auto import tqdm
 
     out: dict[str, list] = {k: [] for k in ("flow_downsample", "flow_crop", "image_downsample",
