@@ -54,8 +54,8 @@ def run(quick: bool = False) -> dict:
                                 ("channels_last", "bf16_autocast", "int8_dynamic_linear",
                                  "torch_compile", "fp16_cuda"),
                                 threads=1, warmup=warmup, repeats=repeats,
-                                skip={"torch_compile": "not in the bench (compiling takes ~30 s "
-                                                       "per net here); see notebook 05"})
+                                skip={"torch_compile": "not in the bench (compiling takes 1-3 min "
+                                                       "per net, cold cache); see notebook 05"})
     speedups = {k: v.get("speedup", v.get("failed", v.get("skipped"))) for k, v in variants.items()}
     return {
         "peak_gflops": peak,
