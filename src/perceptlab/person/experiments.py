@@ -2,7 +2,10 @@
 
 Each function trains a family of runs with :func:`.training.train_person_net` and
 returns plain dicts of test metrics (``orientation_mae_deg``, ``posture_bacc``,
-``person_f1``) that go straight into metrics.json.
+``person_f1``) that go straight into metrics.json. Where a function takes a ``grid``
+(``{optimizer: [lr, ...]}``, see :mod:`.lr_grid`), each of its configurations is trained
+at every grid point and reported at the point best on validation, as the paper did; with
+no grid it trains once at the base config's optimizer and lr.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from tqdm.auto import tqdm
 from .data import stack_records
 from .evaluation import TASK_METRIC, own_best_epoch, predict, rank_sum_epoch, task_metrics
 from .losses import eq2_weights
+from .lr_grid import GridSearch, search_lr
 from .models import TASKS
 from .training import TrainConfig, TrainResult, epoch_model, split_metrics, train_person_net
 
@@ -42,43 +46,58 @@ def run_one(cfg: TrainConfig, cache: SplitCache, ckpt=None,
     return res, split_metrics(res, d["test"], device)
 
 
+def run_grid(cfg: TrainConfig, cache: SplitCache, grid=None, ckpt=None,
+             device="cpu") -> GridSearch:
+    """Train one configuration over an optimizer / lr grid (None: the config's own point)."""
+    grid = {cfg.optimizer: [cfg.lr]} if grid is None else grid
+    return search_lr(cfg, cache[cfg.input_size], grid, checkpoint_root=ckpt, device=device)
+
+
 def single_task_baselines(backbones, cache: SplitCache, base: TrainConfig, *, size_for,
-                          epochs_for, ckpt_for=lambda b: None, device="cpu", keep=()):
-    """Table I: every backbone trained on each task alone.
+                          epochs_for, grid_for=lambda b: None, ckpt_for=lambda b: None,
+                          device="cpu", keep=()):
+    """Table I: every backbone trained on each task alone, over ``grid_for(backbone)``.
 
     Returns ({backbone: {metric: value}}, {(backbone, task): TrainResult} for the
-    backbones in ``keep``).
+    backbones in ``keep``, {backbone: {task: {"chosen": point, "points": {point:
+    {"val": .., "test": ..}}}}}).
     """
     table: dict[str, dict] = {}
-    kept = {}
+    kept, searched = {}, {}
     runs = [(b, t) for b in backbones for t in TASKS]
     for b, t in tqdm(runs, desc="single-task baselines"):
         cfg = replace(base, backbone=b, tasks=(t,), input_size=size_for(b), epochs=epochs_for(b))
-        res, m = run_one(cfg, cache, ckpt_for(b), device)
+        g = run_grid(cfg, cache, grid_for(b), ckpt_for(b), device)
         key = TASK_METRIC[t][0]
-        table.setdefault(b, {})[key] = m[key]
+        table.setdefault(b, {})[key] = g.test[key]
+        searched.setdefault(b, {})[t] = {"chosen": g.best_key, "points": g.points}
         if b in keep:
-            kept[(b, t)] = res
-    return table, kept
+            kept[(b, t)] = g.result
+    return table, kept, searched
 
 
-def dual_task_grid(cache: SplitCache, base: TrainConfig, lambdas_o, *, ckpt=None,
-                   device="cpu", return_val: bool = False):
-    """Fig. 6: orientation + posture with Eq. 1 weights, lambda_P = 1 - lambda_O.
+def dual_task_grid(cache: SplitCache, base: TrainConfig, lambdas_o, *, grid=None, ckpt=None,
+                   device="cpu") -> dict:
+    """Fig. 6: orientation + posture with Eq. 1 weights, lambda_P = 1 - lambda_O, each
+    weighting trained over ``grid``.
 
-    Returns {"lambda_O": test metrics}; with ``return_val`` also the same dict of the
-    chosen epochs' validation metrics (what :func:`best_pairs` ranks).
+    Returns {"test": {"lambda_O": test metrics}, "val": {same: validation metrics} (what
+    :func:`best_pairs` ranks), "chosen": {"lambda_O": grid point}, "points":
+    {"lambda_O": {point: {"val": .., "test": ..}}}} (the per-lr curves of Fig. 6).
     """
-    out, val = {}, {}
+    out = {"test": {}, "val": {}, "chosen": {}, "points": {}}
     keys = ("orientation_mae_deg", "posture_bacc")
     for lo in tqdm(lambdas_o, desc="dual-task grid"):
         w = eq2_weights(lo, 1 - lo, 0.0)
         cfg = replace(base, tasks=("posture", "orientation"),
                       weights=(("posture", w["posture"]), ("orientation", w["orientation"])))
-        res, m = run_one(cfg, cache, ckpt, device)
-        out[f"{lo:g}"] = {k: m[k] for k in keys}
-        val[f"{lo:g}"] = {k: res.val[k] for k in keys if k in res.val}
-    return (out, val) if return_val else out
+        g = run_grid(cfg, cache, grid, ckpt, device)
+        q = f"{lo:g}"
+        out["test"][q] = {k: g.test[k] for k in keys}
+        out["val"][q] = {k: g.result.val[k] for k in keys if k in g.result.val}
+        out["chosen"][q] = g.best_key
+        out["points"][q] = g.points
+    return out
 
 
 def best_pairs(dual_val: dict, k: int = 2) -> list[tuple[float, float]]:
@@ -97,9 +116,10 @@ def best_pairs(dual_val: dict, k: int = 2) -> list[tuple[float, float]]:
     return [(float(keys[i]), round(1.0 - float(keys[i]), 10)) for i in order]
 
 
-def triple_task_grid(cache: SplitCache, base: TrainConfig, pairs, lambdas_i, *, ckpt=None,
-                     device="cpu"):
-    """Fig. 8: Eq. 2 for the given (lambda_O, lambda_P) pairs and lambda_I values.
+def triple_task_grid(cache: SplitCache, base: TrainConfig, pairs, lambdas_i, *,
+                     grid_for=lambda pair: None, ckpt=None, device="cpu"):
+    """Fig. 8: Eq. 2 for the given (lambda_O, lambda_P) pairs and lambda_I values, each
+    pair over ``grid_for(pair)`` (e.g. the grid point its dual-task run chose).
 
     Returns ({"lo/lp/li": test metrics}, {same key: val metrics}, {key: TrainResult}).
     """
@@ -108,9 +128,9 @@ def triple_task_grid(cache: SplitCache, base: TrainConfig, pairs, lambdas_i, *, 
         for li in tqdm(lambdas_i, desc=f"triple-task lambda_O={lo:g}"):
             w = eq2_weights(lo, lp, li)
             cfg = replace(base, tasks=TASKS, weights=tuple((t, w[t]) for t in TASKS))
-            res, m = run_one(cfg, cache, ckpt, device)
+            g = run_grid(cfg, cache, grid_for((lo, lp)), ckpt, device)
             key = f"{lo:g}/{lp:g}/{li:g}"
-            test[key], val[key], results[key] = m, res.val, res
+            test[key], val[key], results[key] = g.test, g.result.val, g.result
     return test, val, results
 
 

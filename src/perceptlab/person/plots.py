@@ -61,20 +61,64 @@ def proposals_figure(frame, proposals, labels, posture_of=None):
     return fig
 
 
-def dual_grid_figure(grid: dict, single_o: float, single_p: float):
-    """Orientation MAE and posture bAcc over lambda_O, with the single-task lines (Fig. 6)."""
+def dual_grid_figure(grid: dict, single_o: float, single_p: float, points: dict | None = None):
+    """Orientation MAE and posture bAcc over lambda_O, with the single-task lines (Fig. 6).
+
+    ``grid`` maps lambda_O to the test metrics of the learning rate chosen on validation;
+    ``points`` (lambda_O -> {"adam@0.001": {"test": ..}, ..}) adds one thin curve per
+    learning rate, as the paper's figure draws them.
+    """
     lo = [float(k) for k in grid]
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
-    a.plot(lo, [grid[k]["orientation_mae_deg"] for k in grid], "o-")
-    a.axhline(single_o, color="k", ls="--", label="single-task")
+    panels = ((a, "orientation_mae_deg", single_o, "tab:blue"),
+              (b, "posture_bacc", single_p, "tab:green"))
+    names = sorted({p for q in (points or {}).values() for p in q}) if points else []
+    for ax, key, single, color in panels:
+        for name in names:
+            qs = [q for q in grid if name in points.get(q, {})]
+            xs = [float(q) for q in qs]
+            ys = [points[q][name]["test"].get(key, np.nan) for q in qs]
+            ax.plot(xs, ys, ".:", lw=1, alpha=0.7, label=name)
+        ax.plot(lo, [grid[k][key] for k in grid], "o-", color=color, lw=2,
+                label="chosen on validation" if names else None)
+        ax.axhline(single, color="k", ls="--", label="single-task")
+        ax.legend(fontsize=7)
     a.set_xlabel("lambda_O")
     a.set_ylabel("orientation MAE [deg]")
-    a.legend()
-    b.plot(lo, [grid[k]["posture_bacc"] for k in grid], "o-", color="tab:green")
-    b.axhline(single_p, color="k", ls="--", label="single-task")
     b.set_xlabel("lambda_O (lambda_P = 1 - lambda_O)")
     b.set_ylabel("posture bAcc")
-    b.legend()
+    fig.tight_layout()
+    return fig
+
+
+def lr_grid_figure(search: dict, title: str = ""):
+    """Validation metric against the initial learning rate, one line per optimizer and one
+    panel per task; the chosen point circled. ``search`` is one backbone's entry of
+    :func:`.experiments.single_task_baselines`' third output."""
+    from .evaluation import TASK_METRIC
+    from .lr_grid import parse_point
+
+    tasks = list(search)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(3.6 * len(tasks), 3.0), squeeze=False)
+    for ax, t in zip(axes[0], tasks):
+        key = TASK_METRIC[t][0]
+        by_opt: dict[str, list] = {}
+        for name, p in search[t]["points"].items():
+            opt, lr = parse_point(name)
+            by_opt.setdefault(opt, []).append((lr, p["val"].get(key, np.nan)))
+        for opt, xy in by_opt.items():
+            xy.sort()
+            ax.plot(*zip(*xy), "o-", label=opt)
+        opt, lr = parse_point(search[t]["chosen"])
+        ax.plot([lr], [search[t]["points"][search[t]["chosen"]]["val"].get(key, np.nan)], "o",
+                ms=12, mfc="none", mec="k", label="chosen")
+        ax.set_xscale("log")
+        ax.set_xlabel("initial learning rate")
+        ax.set_ylabel(f"validation {key}")
+        ax.set_title(t)
+        ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     return fig
 

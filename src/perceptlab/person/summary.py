@@ -11,6 +11,9 @@ TABLE_I = {
     "resnet18": (5.344, 0.9347, 0.9970), "resnet34": (5.031, 0.9422, 0.9969),
     "resnet50": (4.771, 0.9433, 0.9978), "resnext50": (4.728, 0.9485, 0.9982),
 }
+# Table I's asterisks: (backbone, task) whose best run used SGD rather than Adam
+TABLE_I_SGD = {("donet", "orientation"), ("donet", "posture"), ("donet", "person"),
+               ("resnet34", "posture"), ("resnext50", "posture")}
 # section V-E: the selected triple-task networks (person F1 only in Fig. 8, not in the text)
 TRIPLE = {"donet": {"orientation_mae_deg": 5.625, "posture_bacc": 0.9487},
           "mobilenet_v2_0.25": {"orientation_mae_deg": 5.608, "posture_bacc": 0.9509},

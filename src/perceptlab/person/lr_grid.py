@@ -1,0 +1,121 @@
+"""The optimizer and initial-learning-rate grid of paper 000 section V-A.
+
+The paper trained every configuration with SGD (momentum 0.9) over five initial learning
+rates and with Adam over four, and reported the run best on validation. A *grid* here is
+a mapping ``{optimizer: [lr, ...]}``; :func:`search_lr` trains one configuration once per
+grid point and keeps the point whose validation metrics rank best.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+
+from .evaluation import rank_sum_epoch
+from .training import TrainConfig, TrainResult, split_metrics, train_person_net
+
+# Section V-A: "SGD with momentum of 0.9 and Adam with initial learning rates of
+# {0.001, 0.01, 0.05, 0.1, 0.2} and {0.0001, 0.0005, 0.001, 0.01}, respectively"
+PAPER_LR_GRID: dict[str, tuple[float, ...]] = {
+    "sgd": (0.001, 0.01, 0.05, 0.1, 0.2),
+    "adam": (0.0001, 0.0005, 0.001, 0.01),
+}
+OPTIMIZERS = ("adam", "sgd")
+
+
+def check_grid(grid, name: str = "lr_grid") -> dict[str, tuple[float, ...]]:
+    """Validate a grid ``{optimizer: [lr, ...]}`` (or the string "paper"); the error names
+    the parameter ``name``. Returns it with tuples of floats, optimizers in given order."""
+    if isinstance(grid, str):
+        if grid != "paper":
+            raise ValueError(f"parameter {name!r}: a grid is a dict optimizer -> learning rates or "
+                             f"'paper', got {grid!r}")
+        grid = PAPER_LR_GRID
+    if not isinstance(grid, Mapping) or not grid:
+        raise ValueError(f"parameter {name!r}: expected a non-empty dict optimizer -> "
+                         f"learning rates, got {grid!r}")
+    out = {}
+    for opt, lrs in grid.items():
+        if opt not in OPTIMIZERS:
+            raise ValueError(f"parameter {name!r}: unknown optimizer {opt!r} "
+                             f"(choose from {OPTIMIZERS})")
+        lrs = (lrs,) if isinstance(lrs, (int, float)) else tuple(lrs)
+        if not lrs:
+            raise ValueError(f"parameter {name!r}[{opt!r}]: no learning rates")
+        for lr in lrs:
+            bad = isinstance(lr, bool) or not isinstance(lr, (int, float))
+            if bad or not math.isfinite(lr) or not 0 < lr <= 1:
+                raise ValueError(f"parameter {name!r}[{opt!r}]: learning rate {lr!r} "
+                                 "is not in (0, 1]")
+        if len(set(lrs)) != len(lrs):
+            raise ValueError(f"parameter {name!r}[{opt!r}]: repeated learning rate in {lrs}")
+        out[opt] = tuple(float(v) for v in lrs)
+    return out
+
+
+def grid_points(grid) -> list[tuple[str, float]]:
+    """The (optimizer, lr) points of a grid, in its order."""
+    return [(opt, lr) for opt, lrs in check_grid(grid).items() for lr in lrs]
+
+
+def point_key(optimizer: str, lr: float) -> str:
+    """A readable name of a grid point, e.g. ``"adam@0.001"`` (metrics.json keys)."""
+    return f"{optimizer}@{lr:g}"
+
+
+def parse_point(key: str) -> tuple[str, float]:
+    """Inverse of :func:`point_key`: ``"sgd@0.1"`` -> ("sgd", 0.1)."""
+    opt, sep, lr = key.partition("@")
+    if not sep or opt not in OPTIMIZERS:
+        raise ValueError(f"not a grid point: {key!r} (expected e.g. 'adam@0.001')")
+    return opt, float(lr)
+
+
+def best_point(val: dict[str, dict]) -> str:
+    """The key whose validation metrics have the smallest sum of per-task ranks (for one
+    task simply its best metric; ties go to the earlier key)."""
+    if not val:
+        raise ValueError("best_point: no runs to choose from")
+    keys = list(val)
+    return keys[rank_sum_epoch([{f"val_{k}": v for k, v in val[q].items()} for q in keys])]
+
+
+@dataclass
+class GridSearch:
+    """The outcome of :func:`search_lr`: the chosen point's run and test metrics, and
+    every point's validation and test metrics (``points[key] = {"val": .., "test": ..}``)."""
+
+    best_key: str
+    result: TrainResult
+    test: dict
+    points: dict = field(default_factory=dict)
+
+    @property
+    def optimizer(self) -> str:
+        return self.result.config.optimizer
+
+    @property
+    def lr(self) -> float:
+        return self.result.config.lr
+
+
+def search_lr(cfg: TrainConfig, data: dict, grid, *, checkpoint_root=None,
+              device="cpu") -> GridSearch:
+    """Train ``cfg`` at every (optimizer, lr) of ``grid`` and keep the best on validation.
+
+    ``data`` holds the stacked ``train`` / ``valid`` / ``test`` splits. With several tasks
+    the choice is by the sum of per-task ranks over *all* points (a pairwise running best
+    would not give the same answer), so every point's network is held until the end; with
+    ``checkpoint_root`` every point resumes from its own checkpoint folder (the folder
+    name hashes the optimizer and lr).
+    """
+    runs, points = {}, {}
+    for opt, lr in grid_points(grid):
+        res = train_person_net(replace(cfg, optimizer=opt, lr=lr), data["train"],
+                               data["valid"], checkpoint_root=checkpoint_root, device=device)
+        key = point_key(opt, lr)
+        runs[key] = res
+        points[key] = {"val": dict(res.val), "test": split_metrics(res, data["test"], device)}
+    key = best_point({k: p["val"] for k, p in points.items()})
+    return GridSearch(key, runs[key], points[key]["test"], points)
