@@ -78,7 +78,7 @@ def test_svr_adapter_scores_the_same_rows(stub_ds, tmp_path):
     sp = split_by_sequence(stub_ds.seq)
     X = svr_features(stub_ds, tmp_path)
     assert X.shape[0] == len(stub_ds) and np.all(np.isfinite(X))
-    assert (tmp_path / stub_ds.names[0] / "features.npz").exists()
+    assert (tmp_path / stub_ds.names[0] / "image_features.npz").exists()
     np.testing.assert_array_equal(svr_features(stub_ds, tmp_path), X)  # from the cache
     res = run_svr(stub_ds, sp, X)
     assert np.array_equal(res.frames["test"], sp["test"]) and len(res.pred["val"]) == len(sp["val"])

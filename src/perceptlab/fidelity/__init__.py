@@ -20,7 +20,8 @@ Public names:
   ``lbp_histogram``, ``brisk_keypoints``, ``harris_corners``, ``blank_fraction_from_image``),
   :mod:`.regressors` (``REGRESSORS``, ``make_regressor``, ``compare_regressors``,
   ``score_predictions``, ``contiguous_splits``), :mod:`.pipeline` (``prepare_flight``,
-  ``flight_features``, ``blank_view_ratio``), :mod:`.plots`, :mod:`.bench`.
+  ``flight_features``, ``blank_view_ratio``), :mod:`.feature_memo` (the per-image feature
+  memo notebook 02 shares), :mod:`.plots`, :mod:`.bench`.
 """
 
 from .flights import Flight, imu_measurements, plan_waypoints, sample_flight

@@ -3,23 +3,22 @@
 An adapter, not a second implementation: the features are
 :func:`perceptlab.fidelity.features.image_features` (LBP + BRISK + Harris) and the model
 :func:`perceptlab.fidelity.regressors.make_regressor` ("svm_gaussian", MATLAB's ``fitrsvm``
-defaults). Features are cached per sequence next to the flow cache. The SVR is trained on
-the training rows of the same :class:`DeepDataset` and scored on the same validation and
-test rows as the deep models, on the same label (the error-norm rate), and also on the
-label the paper's SVR used (the mean of the per-axis rates).
+defaults). Features are memoised per image next to the flow cache, in the memo notebook 01
+fills too. The SVR is trained on the training rows of the same :class:`DeepDataset` and
+scored on the same validation and test rows as the deep models, on the same label (the
+error-norm rate), and also on the label the paper's SVR used (the mean of the per-axis
+rates).
 """
 
 from __future__ import annotations
-
-import json
-from pathlib import Path
 
 import numpy as np
 
 from perceptlab.fidelity.deep_baselines import BaselineResult
 from perceptlab.fidelity.deep_dataset import DeepDataset
 from perceptlab.fidelity.deep_eval import regression_scores
-from perceptlab.fidelity.deep_workers import features_job, features_key
+from perceptlab.fidelity.deep_workers import features_job
+from perceptlab.fidelity.feature_memo import memo_covers, memo_path
 from perceptlab.fidelity.regressors import make_regressor
 
 __all__ = ["svr_features", "run_svr"]
@@ -27,35 +26,33 @@ __all__ = ["svr_features", "run_svr"]
 
 def svr_features(ds: DeepDataset, cache_root, progress: bool = False,
                  processes: int = 1) -> np.ndarray:
-    """(N, D) classical features of every row's image, cached in
-    ``cache_root/<sequence>/features.npz`` (keyed by the image names and sizes); sequences
-    without a valid cache are computed ``processes`` at a time (one per worker)."""
+    """(N, D) classical features of every row's image, through the per-image memo
+    ``cache_root/<sequence>/image_features.npz`` that notebook 01 fills too; sequences
+    with images missing from their memo are computed ``processes`` at a time."""
     blocks, todo = {}, []
     for s, name in enumerate(ds.names):
         rows = np.flatnonzero(ds.seq == s)
-        files = [ds.rgb_files[i] for i in rows]
-        folder = Path(cache_root) / name
-        npz, cfg = folder / "features.npz", folder / "features.json"
-        if npz.exists() and cfg.exists() and json.loads(cfg.read_text()) == features_key(files):
-            with np.load(npz) as z:
-                blocks[s] = (rows, z["features"])
+        files = [str(ds.rgb_files[i]) for i in rows]
+        memo = memo_path(cache_root, name)
+        job = (files, str(memo), progress, f"features {name}")
+        if processes > 1 and not memo_covers(files, memo):
+            todo.append((s, rows, job))
         else:
-            todo.append((s, rows, files, folder))
-    if processes > 1 and len(todo) > 1:
+            blocks[s] = (rows, features_job(job))
+    if len(todo) == 1:
+        s, rows, job = todo.pop()
+        blocks[s] = (rows, features_job(job))
+    if todo:
         import multiprocessing as mp
 
         from tqdm.auto import tqdm
 
-        jobs = [([str(f) for f in files], str(folder), False, "") for _, _, files, folder in todo]
+        jobs = [(*job[:2], False, "") for _, _, job in todo]
         with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
             done = tqdm(pool.imap(features_job, jobs), total=len(jobs), disable=not progress,
                         desc=f"features ({len(jobs)} sequences, {processes} processes)")
-            for (s, rows, _, _), feats in zip(todo, done):
+            for (s, rows, _), feats in zip(todo, done):
                 blocks[s] = (rows, feats)
-    else:
-        for s, rows, files, folder in todo:
-            blocks[s] = (rows, features_job((files, folder, progress,
-                                              f"features {ds.names[s]}")))
     out = np.zeros((len(ds), blocks[0][1].shape[1]))
     for rows, feats in blocks.values():
         out[rows] = feats

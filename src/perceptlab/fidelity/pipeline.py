@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .features import FEATURE_NAMES, blank_fraction_from_image, image_features
+from .feature_memo import image_features_of, memo_path
+from .features import blank_fraction_from_image
 from .labels import ErrorRateLabels, error_rate_labels
 from .odometry import run_on_sequence
 from .tum import Sequence, Trajectory, associate, load_sequence, read_blank
@@ -57,29 +58,32 @@ def prepare_flight(seq: Sequence, run_odometry: bool | None = None, max_dt: floa
     return FlightData(seq.root.name, seq, est, lab, frame, blank, source, bool(ran))
 
 
-def flight_features(fd: FlightData, progress: bool = False) -> np.ndarray:
-    """(N, 99) :func:`~perceptlab.fidelity.features.image_features` of the labelled frames."""
-    it = fd.frame
-    if progress:
-        from tqdm.auto import tqdm
-        it = tqdm(fd.frame, desc=f"features {fd.name}")
-    return np.array([image_features(fd.seq.rgb(i)) for i in it])
+def flight_features(fd: FlightData, progress: bool = False, memo_root=None) -> np.ndarray:
+    """(N, 99) :func:`~perceptlab.fidelity.features.image_features` of the labelled frames,
+    memoised per image under ``memo_root`` (notebook 02 reads the same memo) when given."""
+    files = [fd.seq.rgb_files[i] for i in fd.frame]
+    memo = memo_path(memo_root, fd.name) if memo_root is not None else None
+    return image_features_of(files, memo, read=lambda j: fd.seq.rgb(int(fd.frame[j])),
+                             progress=progress, desc=f"features {fd.name}")
 
 
 def _features_job(args) -> np.ndarray:
-    root, frames = args
+    root, frames, memo = args
     seq = load_sequence(root, check_files=False)
-    return np.array([image_features(seq.rgb(i)) for i in frames]).reshape(-1, len(FEATURE_NAMES))
+    return image_features_of([seq.rgb_files[i] for i in frames], memo,
+                             read=lambda j: seq.rgb(frames[j]))
 
 
-def features_of_flights(fds, processes: int = 1, progress: bool = False) -> list[np.ndarray]:
+def features_of_flights(fds, processes: int = 1, progress: bool = False,
+                        memo_root=None) -> list[np.ndarray]:
     """:func:`flight_features` of every flight, one flight per worker process when
     ``processes`` > 1 (features are the slow step; the result does not depend on it)."""
     if processes <= 1:
-        return [flight_features(fd, progress=progress) for fd in fds]
+        return [flight_features(fd, progress=progress, memo_root=memo_root) for fd in fds]
     import multiprocessing as mp
 
-    jobs = [(str(fd.seq.root), fd.frame.tolist()) for fd in fds]
+    jobs = [(str(fd.seq.root), fd.frame.tolist(),
+             None if memo_root is None else str(memo_path(memo_root, fd.name))) for fd in fds]
     with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
         it = pool.imap(_features_job, jobs)
         if progress:
