@@ -53,3 +53,16 @@ def notebook_metrics(tmp_path_factory):
         return cache[name]
 
     return run
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Torch on one thread for a test module (``pytestmark = pytest.mark.usefixtures(...)``):
+    small tensors gain nothing from threads, and on a shared 2-core machine two waiting
+    threads are several times slower than one."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

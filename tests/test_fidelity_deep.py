@@ -16,14 +16,7 @@ from perceptlab.fidelity.squeezenet import (
     train_classifier,
 )
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Small batches run several times faster on one thread on a shared machine."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_equal_frequency_bins_balance_training_labels():

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from perceptlab.fidelity.classes import EqualFrequencyBins
 from perceptlab.fidelity.deep_dataset import imu_per_image, load_deep_dataset, split_by_sequence
@@ -24,12 +23,7 @@ from perceptlab.notebook import repo_root
 STUB = repo_root() / "data_stubs" / "fidelity"
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

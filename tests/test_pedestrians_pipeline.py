@@ -17,14 +17,7 @@ from perceptlab.pedestrians.data import Clip
 from perceptlab.pedestrians.stgcn import STGCN
 from perceptlab.pedestrians.twin import simulate
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small models on a shared machine: one thread is far faster than two waiting ones."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 

@@ -5,14 +5,7 @@ import torch
 
 from perceptlab.pedestrians.stgcn import FULL_CHANNELS, STGCN, GraphConv, STGCNBlock
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small models on a shared machine: one thread is far faster than two waiting ones."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 

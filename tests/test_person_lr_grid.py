@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
-import torch
 from test_person_training import _data
 
 from perceptlab.person.lr_grid import (
@@ -19,13 +18,7 @@ from perceptlab.person.lr_grid import (
 )
 from perceptlab.person.training import TrainConfig, train_person_net
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_paper_grid_has_the_nine_points_of_section_5a():

@@ -10,14 +10,7 @@ from perceptlab.person import BACKBONES, INPUT_SIZES, build_person_net
 from perceptlab.person.data import flip_batch, flip_orientation, preprocess
 from perceptlab.person.losses import eq2_weights, task_losses, von_mises_loss
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    # small tensors: threads only add synchronisation (and a shared machine punishes it)
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_donet_matches_the_paper():

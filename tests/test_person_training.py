@@ -16,14 +16,7 @@ from perceptlab.person.evaluation import (
 )
 from perceptlab.person.training import TrainConfig, epoch_model, split_metrics, train_person_net
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    # small tensors: threads only add synchronisation (and a shared machine punishes it)
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _data(n=24, seed=0, size=(32, 32)):

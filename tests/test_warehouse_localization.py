@@ -23,12 +23,7 @@ from perceptlab.warehouse.localization import (
 CAM = PinholeCamera.from_intrinsics(600, 600, 319, 248, 640, 480)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _person(u0=300.0, v0=200.0, conf=0.9, depth=0.0):

@@ -27,12 +27,7 @@ from perceptlab.warehouse.training import build_frames, free_space_metrics, trai
 STUBS = Path(__file__).resolve().parents[1] / "data_stubs" / "warehouse"
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_shapes_and_shared_backbone_saves_parameters():
