@@ -176,6 +176,12 @@ def test_resume_after_interruption_matches_uninterrupted(tmp_path, steps_per_epo
     # a finished run resumes to itself without training
     again = run_with_checkpoint(tmp_path / "cut", 4, steps_per_epoch=steps_per_epoch)
     assert again.resumed_from == 3 and strip(again.history) == strip(full.history)
+    assert states_equal(again.best_state, full.best_state)
+    # ... and keeps no optimizer state, so it cannot silently train on with a fresh one
+    last = torch.load(tmp_path / "cut" / "last.pt", weights_only=True)
+    assert last["finished"] and last["optimizer"] is None and last["scheduler"] is None
+    with pytest.raises(ValueError, match=r"finished 4-epoch run.*epochs=6"):
+        run_with_checkpoint(tmp_path / "cut", 6, steps_per_epoch=steps_per_epoch)
 
 
 def test_checkpoint_from_other_model_raises_naming_file(tmp_path):

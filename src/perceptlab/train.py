@@ -12,7 +12,9 @@ checkpoint carries the model, optimizer and scheduler states, the RNG states of 
 numpy's global state, torch (CPU and CUDA) and of any ``torch.Generator`` attached to the
 train loader, and, for ``steps_per_epoch``, the position inside the current pass over
 the loader. Randomness drawn from private ``np.random.Generator`` objects inside a
-dataset is not visible to the loop and is not restored.
+dataset is not visible to the loop and is not restored. The checkpoint of a *finished*
+run drops the optimizer and scheduler states (it resumes to itself; training it for more
+epochs needs a fresh ``checkpoint_dir``).
 """
 
 from __future__ import annotations
@@ -324,6 +326,12 @@ def fit(
                 f"epochs={epochs}; use another checkpoint_dir or resume=False"
             )
         _load_model_state(model, ckpt["model"], last_path)
+        if ckpt.get("finished") and epochs > ckpt["epoch"] + 1:
+            raise ValueError(
+                f"checkpoint {last_path} is of a finished {ckpt['epoch'] + 1}-epoch run and "
+                f"keeps no optimizer state to train on to epochs={epochs}; use another "
+                "checkpoint_dir or resume=False"
+            )
         if optimizer is not None and ckpt["optimizer"] is not None:
             try:
                 optimizer.load_state_dict(ckpt["optimizer"])
@@ -430,6 +438,9 @@ def fit(
         best_epoch = new_best
 
         if ckpt_dir is not None:
+            # a finished run is only ever read back, never trained on: its optimizer and
+            # scheduler states (2x the weights for Adam) are dropped to spare the disk
+            finished = epoch == epochs - 1
             # best.pt first: if we die between the two writes, last.pt still describes
             # the previous epoch and that epoch is simply redone.
             _save({"epoch": best_epoch, "model": best_state, "metrics": history[best_epoch]},
@@ -440,8 +451,11 @@ def fit(
                     "config": run_config,
                     "epoch": epoch,
                     "model": model.state_dict(),
-                    "optimizer": optimizer.state_dict() if optimizer is not None else None,
-                    "scheduler": scheduler.state_dict() if scheduler is not None else None,
+                    "optimizer": None if finished or optimizer is None
+                    else optimizer.state_dict(),
+                    "scheduler": None if finished or scheduler is None
+                    else scheduler.state_dict(),
+                    "finished": finished,
                     "history": history,
                     "best_epoch": best_epoch,
                     "best_state": None if keep_all else best_state,
