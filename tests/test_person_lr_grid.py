@@ -16,7 +16,7 @@ from perceptlab.person.lr_grid import (
     point_key,
     search_lr,
 )
-from perceptlab.person.training import TrainConfig, train_person_net
+from perceptlab.person.training import TrainConfig, split_metrics, train_person_net
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -89,3 +89,31 @@ def test_search_lr_trains_every_point_and_keeps_the_best_on_validation(tmp_path)
     opt, lr = next((o, v) for o, v in grid_points(grid) if point_key(o, v) != g.best_key)
     other = train_person_net(replace(cfg, optimizer=opt, lr=lr), d, data["valid"])
     assert [h["train_loss"] for h in other.history] != [h["train_loss"] for h in g.result.history]
+
+
+def test_prune_keeps_the_winner_and_the_losers_metrics(tmp_path, monkeypatch):
+    import perceptlab.person.lr_grid as lg
+
+    data = {"train": _data(24), "valid": _data(24, seed=1), "test": _data(24, seed=2)}
+    cfg = TrainConfig(backbone="mobilenet_v2_0.25", tasks=("person",), input_size=(32, 32),
+                      epochs=2, batch_size=8, seed=0)
+    grid = {"adam": [1e-3, 1e-2], "sgd": [0.05]}
+    g = search_lr(cfg, data, grid, checkpoint_root=tmp_path, prune=True)
+    folders = [p for p in tmp_path.iterdir() if p.is_dir()]
+    assert folders == [g.result.checkpoint_dir]  # only the winner keeps its weights
+    assert len(list(tmp_path.glob("*.point.json"))) == 3
+    # a rerun trains nothing new: the winner resumes, the losers come from their json
+    trained = []
+    real = lg.train_person_net
+    monkeypatch.setattr(lg, "train_person_net",
+                        lambda c, *a, **k: trained.append(c) or real(c, *a, **k))
+    again = search_lr(cfg, data, grid, checkpoint_root=tmp_path, prune=True)
+    assert again.points == g.points and again.best_key == g.best_key
+    assert [(c.optimizer, c.lr) for c in trained] == [(g.optimizer, g.lr)]
+    # the winner's weights gone too: it is retrained, to the same metrics
+    import shutil
+
+    shutil.rmtree(g.result.checkpoint_dir)
+    third = search_lr(cfg, data, grid, checkpoint_root=tmp_path, prune=True)
+    assert third.best_key == g.best_key and third.result.checkpoint_dir.exists()
+    assert split_metrics(third.result, data["test"]) == g.test  # retrained, not read back

@@ -50,7 +50,10 @@ def run_grid(cfg: TrainConfig, cache: SplitCache, grid=None, ckpt=None,
              device="cpu") -> GridSearch:
     """Train one configuration over an optimizer / lr grid (None: the config's own point)."""
     grid = {cfg.optimizer: [cfg.lr]} if grid is None else grid
-    return search_lr(cfg, cache[cfg.input_size], grid, checkpoint_root=ckpt, device=device)
+    # losing points keep only their metrics: checkpoints of every point of every grid
+    # would fill several GB, and nothing after the search reads a loser's weights
+    return search_lr(cfg, cache[cfg.input_size], grid, checkpoint_root=ckpt, device=device,
+                     prune=True)
 
 
 def single_task_baselines(backbones, cache: SplitCache, base: TrainConfig, *, size_for,

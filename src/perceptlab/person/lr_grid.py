@@ -8,9 +8,14 @@ grid point and keeps the point whose validation metrics rank best.
 
 from __future__ import annotations
 
+import json
 import math
+import shutil
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from perceptlab.io import write_json
 
 from .evaluation import rank_sum_epoch
 from .training import TrainConfig, TrainResult, split_metrics, train_person_net
@@ -100,22 +105,45 @@ class GridSearch:
         return self.result.config.lr
 
 
-def search_lr(cfg: TrainConfig, data: dict, grid, *, checkpoint_root=None,
-              device="cpu") -> GridSearch:
+def search_lr(cfg: TrainConfig, data: dict, grid, *, checkpoint_root=None, device="cpu",
+              prune: bool = False) -> GridSearch:
     """Train ``cfg`` at every (optimizer, lr) of ``grid`` and keep the best on validation.
 
     ``data`` holds the stacked ``train`` / ``valid`` / ``test`` splits. With several tasks
     the choice is by the sum of per-task ranks over *all* points (a pairwise running best
-    would not give the same answer), so every point's network is held until the end; with
-    ``checkpoint_root`` every point resumes from its own checkpoint folder (the folder
-    name hashes the optimizer and lr).
+    would not give the same answer), so every point's network is held until the end.
+
+    With ``checkpoint_root`` every point resumes from its own checkpoint folder (named by
+    :meth:`TrainConfig.key`, which hashes the optimizer and lr) and leaves its metrics in
+    ``<key>.point.json`` beside it. ``prune`` then deletes the losing points' folders: a
+    rerun reads their metrics from the json instead of training them again, and should a
+    changed grid make a pruned point the winner, it is retrained (same seed, same run).
     """
-    runs, points = {}, {}
+    root = Path(checkpoint_root) if checkpoint_root is not None else None
+    runs, points, configs = {}, {}, {}
     for opt, lr in grid_points(grid):
-        res = train_person_net(replace(cfg, optimizer=opt, lr=lr), data["train"],
-                               data["valid"], checkpoint_root=checkpoint_root, device=device)
+        run = replace(cfg, optimizer=opt, lr=lr)
         key = point_key(opt, lr)
-        runs[key] = res
-        points[key] = {"val": dict(res.val), "test": split_metrics(res, data["test"], device)}
-    key = best_point({k: p["val"] for k, p in points.items()})
-    return GridSearch(key, runs[key], points[key]["test"], points)
+        configs[key] = run
+        summary = root / f"{run.key()}.point.json" if root is not None else None
+        if summary is not None and summary.exists() and not (root / run.key()).exists():
+            points[key] = json.loads(summary.read_text())  # a pruned loser
+            continue
+        runs[key] = _train(run, data, root, device)
+        points[key] = {"val": dict(runs[key].val),
+                       "test": split_metrics(runs[key], data["test"], device)}
+        if summary is not None:
+            write_json(summary, points[key])
+    best = best_point({k: p["val"] for k, p in points.items()})
+    if best not in runs:
+        runs[best] = _train(configs[best], data, root, device)
+    if prune and root is not None:
+        for key, res in runs.items():
+            if key != best and res.checkpoint_dir is not None:
+                shutil.rmtree(res.checkpoint_dir, ignore_errors=True)
+    return GridSearch(best, runs[best], points[best]["test"], points)
+
+
+def _train(cfg: TrainConfig, data: dict, root, device) -> TrainResult:
+    return train_person_net(cfg, data["train"], data["valid"], checkpoint_root=root,
+                            device=device)
