@@ -177,11 +177,26 @@ def test_resume_after_interruption_matches_uninterrupted(tmp_path, steps_per_epo
     again = run_with_checkpoint(tmp_path / "cut", 4, steps_per_epoch=steps_per_epoch)
     assert again.resumed_from == 3 and strip(again.history) == strip(full.history)
     assert states_equal(again.best_state, full.best_state)
-    # ... and keeps no optimizer state, so it cannot silently train on with a fresh one
-    last = torch.load(tmp_path / "cut" / "last.pt", weights_only=True)
+
+
+def test_finished_run_that_is_not_extendable_drops_the_optimizer_state(tmp_path):
+    def go(ckpt, epochs, extendable):
+        model, opt, sched, train, val = setup(scheduler=True)
+        return fit(model, train, loss_fn=xent, optimizer=opt, scheduler=sched, epochs=epochs,
+                   val_loader=val, evaluate=evaluate, select=("val_loss", "min"),
+                   checkpoint_dir=ckpt, extendable=extendable, progress=False)
+
+    a = go(tmp_path / "a", 3, False)
+    last = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
     assert last["finished"] and last["optimizer"] is None and last["scheduler"] is None
-    with pytest.raises(ValueError, match=r"finished 4-epoch run.*epochs=6"):
-        run_with_checkpoint(tmp_path / "cut", 6, steps_per_epoch=steps_per_epoch)
+    again = go(tmp_path / "a", 3, False)  # resumes to itself without training
+    assert again.resumed_from == 2 and states_equal(again.best_state, a.best_state)
+    with pytest.raises(ValueError, match=r"finished 3-epoch run.*epochs=5"):
+        go(tmp_path / "a", 5, False)
+    # the default keeps them: the same run trains on to 5 epochs
+    go(tmp_path / "b", 3, True)
+    assert torch.load(tmp_path / "b" / "last.pt", weights_only=True)["optimizer"] is not None
+    assert go(tmp_path / "b", 5, True).resumed_from == 2
 
 
 def test_checkpoint_from_other_model_raises_naming_file(tmp_path):

@@ -12,9 +12,9 @@ checkpoint carries the model, optimizer and scheduler states, the RNG states of 
 numpy's global state, torch (CPU and CUDA) and of any ``torch.Generator`` attached to the
 train loader, and, for ``steps_per_epoch``, the position inside the current pass over
 the loader. Randomness drawn from private ``np.random.Generator`` objects inside a
-dataset is not visible to the loop and is not restored. The checkpoint of a *finished*
-run drops the optimizer and scheduler states (it resumes to itself; training it for more
-epochs needs a fresh ``checkpoint_dir``).
+dataset is not visible to the loop and is not restored. With ``extendable=False`` the
+checkpoint of a *finished* run drops the optimizer and scheduler states (it resumes to
+itself; training it for more epochs needs a fresh ``checkpoint_dir``).
 """
 
 from __future__ import annotations
@@ -242,6 +242,7 @@ def fit(
     select=None,
     checkpoint_dir: str | Path | None = None,
     resume: bool = True,
+    extendable: bool = True,
     seed: int = 0,
     device: str | torch.device = "cpu",
     progress: bool = True,
@@ -279,6 +280,10 @@ def fit(
         (weights of the selected epoch) are written atomically. With ``resume`` and a
         ``last.pt`` present, training continues after its epoch. A checkpoint written for
         another model, seed or ``steps_per_epoch`` raises ValueError naming the file.
+    extendable
+        True: a finished run's ``last.pt`` keeps the optimizer and scheduler states, so
+        calling again with more ``epochs`` trains on. False: they are dropped at the last
+        epoch (about 2/3 of an Adam checkpoint), and asking for more epochs raises.
     seed
         ``seed_everything(seed)`` is called first, so the same seed gives the same
         history.
@@ -438,9 +443,9 @@ def fit(
         best_epoch = new_best
 
         if ckpt_dir is not None:
-            # a finished run is only ever read back, never trained on: its optimizer and
+            # a finished, non-extendable run is only ever read back: its optimizer and
             # scheduler states (2x the weights for Adam) are dropped to spare the disk
-            finished = epoch == epochs - 1
+            finished = not extendable and epoch == epochs - 1
             # best.pt first: if we die between the two writes, last.pt still describes
             # the previous epoch and that epoch is simply redone.
             _save({"epoch": best_epoch, "model": best_state, "metrics": history[best_epoch]},

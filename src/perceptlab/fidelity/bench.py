@@ -3,17 +3,23 @@
 At 320x240 (the full twin's size), single process: rendering frames/s of the Tango room
 (render + sensor models), odometry frames/s on rendered frames, and LBP + BRISK + Harris
 (:func:`~perceptlab.fidelity.features.image_features`) images/s. Medians over repeats.
+The per-image feature memo that notebooks 01 and 02 share is timed on the same frames
+written as PNG: images/s when it computes (read, features, memo write) and when it only
+reads the memo back.
 """
 
 from __future__ import annotations
 
+import tempfile
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from ..geometry import se3_inverse
 from ..sim import render
+from .feature_memo import image_features_of
 from .features import image_features
 from .flights import plan_waypoints, sample_flight
 from .odometry import RGBDOdometry
@@ -44,6 +50,29 @@ def run(quick: bool = False) -> dict:
     vo_fps = _rate(lambda i: vo.track(grays[i], frames[i].depth, float(i) / cfg.fps),
                    range(len(frames)))
     feat_ips = _rate(lambda f: image_features(f.rgb), frames)
+    cold, warm = _memo_rates(frames)
     return {"render_320x240_fps": round(render_fps, 1), "odometry_320x240_fps": round(vo_fps, 1),
             "features_lbp_brisk_harris_320x240_images_per_s": round(feat_ips, 1),
+            "feature_memo_compute_images_per_s": round(cold, 1),
+            "feature_memo_hit_images_per_s": round(warm, 1),
             "frames": len(frames), "primitives": len(prims)}
+
+
+def _memo_rates(frames, repeats: int = 5) -> tuple[float, float]:
+    """Images/s of :func:`image_features_of`: first call (computes and writes the memo),
+    then the median of ``repeats`` calls that only read it."""
+    with tempfile.TemporaryDirectory() as d:
+        files = []
+        for i, f in enumerate(frames):
+            files.append(Path(d) / f"{i:04d}.png")
+            cv2.imwrite(str(files[-1]), cv2.cvtColor(f.rgb, cv2.COLOR_RGB2BGR))
+        memo = Path(d) / "flight" / "image_features.npz"
+        t0 = time.perf_counter()
+        image_features_of(files, memo)
+        cold = len(files) / (time.perf_counter() - t0)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            image_features_of(files, memo)
+            times.append(time.perf_counter() - t0)
+    return cold, len(files) / float(np.median(times))

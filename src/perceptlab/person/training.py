@@ -118,10 +118,12 @@ def train_person_net(cfg: TrainConfig, train_data, val_data, *, checkpoint_root=
         select = (f"val_{key}", mode)
     else:
         select = rank_sum_epoch
+    # not extendable: the folder name hashes the epochs, so a longer run never reuses it
     ckpt = Path(checkpoint_root) / cfg.key() if checkpoint_root is not None else None
     res = fit(model, loader, loss_fn=None, optimizer=opt, epochs=cfg.epochs, val_loader=val_data,
               evaluate=evaluate, scheduler=sched, scheduler_interval="batch", select=select,
-              checkpoint_dir=ckpt, seed=cfg.seed, device=device, progress=progress, step_fn=step,
+              checkpoint_dir=ckpt, extendable=False, seed=cfg.seed, device=device,
+              progress=progress, step_fn=step,
               desc=f"{cfg.backbone} {'+'.join(tasks)}")
     thr = 0.5
     if "person" in tasks:
