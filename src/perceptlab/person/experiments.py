@@ -137,12 +137,6 @@ def triple_task_grid(cache: SplitCache, base: TrainConfig, pairs, lambdas_i, *,
     return test, val, results
 
 
-def pick_by_val_ranks(val: dict) -> str:
-    """The run key whose validation metrics have the best sum of per-task ranks."""
-    keys = list(val)
-    return keys[rank_sum_epoch([{f"val_{k}": v for k, v in val[key].items()} for key in keys])]
-
-
 def weighting_comparison(cache: SplitCache, base: TrainConfig, methods: dict, *, ckpt=None,
                          device="cpu", epochs: int | None = None) -> tuple[dict, dict]:
     """Section V-C: automatic weightings (``epochs`` overrides the base config's; DWA
