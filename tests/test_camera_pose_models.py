@@ -252,7 +252,7 @@ def _fake(single, a, b, mean=1.0):
 
 
 def test_claims_follow_the_numbers():
-    from perceptlab.camera_pose.report import check_claims
+    from perceptlab.camera_pose.paper import check_claims
     paper_like = {"set1": _fake(0.474, 0.495, 0.131), "set2": _fake(0.548, 0.391, 0.137),
                   "set3": _fake(0.495, 0.686, 0.112)}
     assert [c["reproduced"] for c in check_claims(paper_like)] == [True, True, True]
@@ -265,7 +265,7 @@ def test_claims_follow_the_numbers():
 
 
 def test_table1_rows_name_sweep_variants_apart():
-    from perceptlab.camera_pose.report import table1_rows
+    from perceptlab.camera_pose.paper import table1_rows
     base = {"rot_filters": (32, 32, 16, 16), "trans_filters": (32, 16, 32, 16),
             "activation": "tanh+relu+linear", "n_dense": 4}
     entries = [{"config": c, "name": "tanh+relu+linear/4", "val_rmse": 0.5,

@@ -7,9 +7,9 @@ import pytest
 import torch
 import torchvision
 
-from perceptlab.fidelity.classes import EqualFrequencyBins, expected_rate
-from perceptlab.fidelity.deep_data import TensorBatches, augment_flow, manoeuvre_labels
-from perceptlab.fidelity.squeezenet import (
+from perceptlab.fidelity.deep.batches import TensorBatches, augment_flow, manoeuvre_labels
+from perceptlab.fidelity.deep.classes import EqualFrequencyBins, expected_rate
+from perceptlab.fidelity.deep.squeezenet import (
     OdometryErrorSqueezeNet,
     TrainConfig,
     predict_logits,

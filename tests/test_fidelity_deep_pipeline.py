@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perceptlab.fidelity.classes import EqualFrequencyBins
-from perceptlab.fidelity.deep_dataset import imu_per_image, load_deep_dataset, split_by_sequence
-from perceptlab.fidelity.deep_eval import (
+from perceptlab.fidelity.deep.classes import EqualFrequencyBins
+from perceptlab.fidelity.deep.dataset import imu_per_image, load_deep_dataset, split_by_sequence
+from perceptlab.fidelity.deep.evaluation import (
     burst_window,
     classifier_scores,
     cumulative,
@@ -15,8 +15,8 @@ from perceptlab.fidelity.deep_eval import (
     markdown_table,
     regression_scores,
 )
-from perceptlab.fidelity.deep_experiment import classifier_inputs, run_key, run_squeezenet
-from perceptlab.fidelity.squeezenet import TrainConfig
+from perceptlab.fidelity.deep.experiment import classifier_inputs, run_key, run_squeezenet
+from perceptlab.fidelity.deep.squeezenet import TrainConfig
 from perceptlab.metrics import pearson_r, relative_rmse
 from perceptlab.notebook import repo_root
 
@@ -67,7 +67,7 @@ def test_load_deep_dataset_names_a_missing_folder(tmp_path):
 
 
 def test_svr_adapter_scores_the_same_rows(stub_ds, tmp_path):
-    from perceptlab.fidelity.deep_svr import run_svr, svr_features
+    from perceptlab.fidelity.deep.svr_baseline import run_svr, svr_features
 
     sp = split_by_sequence(stub_ds.seq)
     X = svr_features(stub_ds, tmp_path)
@@ -84,7 +84,7 @@ def test_svr_adapter_scores_the_same_rows(stub_ds, tmp_path):
 def test_flights_in_worker_processes_give_the_same_arrays(stub_ds, tmp_path):
     """processes=2 computes the uncached flows and features one flight per worker; the
     arrays (and the caches they leave) are those of the single-process run."""
-    from perceptlab.fidelity.deep_svr import svr_features
+    from perceptlab.fidelity.deep.svr_baseline import svr_features
 
     ds2 = load_deep_dataset(STUB, tmp_path / "flow", processes=2)
     for k, v in stub_ds.inputs.items():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from perceptlab.fidelity.recurrent import (
+from perceptlab.fidelity.deep.recurrent import (
     ConvLSTMClassifier,
     ImuFlowLSTM,
     SqueezeNetLSTM,

@@ -70,9 +70,9 @@ def test_unreadable_image_is_named(tmp_path):
 
 
 def test_notebook_02_reuses_what_notebook_01_computed(tmp_path, counted):
-    from perceptlab.fidelity.deep_dataset import load_deep_dataset
-    from perceptlab.fidelity.deep_svr import svr_features
-    from perceptlab.fidelity.pipeline import features_of_flights, prepare_flight
+    from perceptlab.fidelity.classical.pipeline import features_of_flights, prepare_flight
+    from perceptlab.fidelity.deep.dataset import load_deep_dataset
+    from perceptlab.fidelity.deep.svr_baseline import svr_features
 
     fds = [prepare_flight(load_sequence(d)) for d in flight_dirs(STUB)]
     ds = load_deep_dataset(STUB, tmp_path / "flow")

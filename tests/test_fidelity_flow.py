@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from perceptlab.fidelity import flow as F
+from perceptlab.fidelity.deep import flow as F
 
 
 def _texture(h=120, w=160, seed=0):

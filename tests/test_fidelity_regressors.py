@@ -7,7 +7,7 @@ import pytest
 from sklearn.feature_selection import f_regression
 from sklearn.linear_model import LinearRegression
 
-from perceptlab.fidelity.regressors import (
+from perceptlab.fidelity.classical.regressors import (
     REGRESSORS,
     StepwiseLinearRegression,
     compare_regressors,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from perceptlab.fidelity.regressors import REGRESSORS
+from perceptlab.fidelity.classical.regressors import REGRESSORS
 
 
 def test_nb01(notebook_metrics):

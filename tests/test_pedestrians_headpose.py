@@ -67,7 +67,7 @@ def test_missing_keypoint_rule():
 
 
 def test_evaluation_counts_coverage():
-    from perceptlab.pedestrians.data import Clip
+    from perceptlab.pedestrians.clips import Clip
 
     K = camera_matrix((640, 480))
     R = _FRONTAL @ _rz(np.radians(10))

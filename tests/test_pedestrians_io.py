@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from perceptlab.pedestrians.data import load_dataset, write_dataset
-from perceptlab.pedestrians.openpose_io import (
+from perceptlab.pedestrians.clips import load_dataset, write_dataset
+from perceptlab.pedestrians.formats import (
     format_frame,
     frame_name,
     read_clip,
@@ -119,7 +119,7 @@ def test_dataset_round_trip_and_bad_index(tmp_path):
 
 
 def test_twin_source_generates_once_and_regenerates_on_a_new_config(tmp_path):
-    from perceptlab.pedestrians.data import TwinSource
+    from perceptlab.pedestrians.clips import TwinSource
 
     cfg = {"seed": 0, "per_action": {"train": 1}, "n_scenes": 1, "people": [2, 2],
            "n_frames": 3}

@@ -13,7 +13,7 @@ from perceptlab.pedestrians.actions import (
     scene_accuracies,
     train_action_model,
 )
-from perceptlab.pedestrians.data import Clip
+from perceptlab.pedestrians.clips import Clip
 from perceptlab.pedestrians.stgcn import STGCN
 from perceptlab.pedestrians.twin import simulate
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from perceptlab.person import BACKBONES, INPUT_SIZES, build_person_net
-from perceptlab.person.data import flip_batch, flip_orientation, preprocess
+from perceptlab.person.batches import flip_batch, flip_orientation, preprocess
 from perceptlab.person.losses import eq2_weights, task_losses, von_mises_loss
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from perceptlab.person import nicr
+from perceptlab.person import formats as nicr
 
 
 def _mt(tmp_path, cls="standing", shape=(6, 4)):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from perceptlab.person.data import MixedLoader
+from perceptlab.person.batches import MixedLoader
 from perceptlab.person.evaluation import (
     best_threshold,
     detection_curve,

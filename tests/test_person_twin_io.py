@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from perceptlab.person import generate, nicr
+from perceptlab.person import formats as nicr
+from perceptlab.person import generate
 from perceptlab.person.scenes import KINECT2
 from perceptlab.person.twin import TwinFrame
 

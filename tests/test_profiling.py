@@ -4,7 +4,7 @@ import pytest
 import torch
 from torch import nn
 
-from perceptlab import profiling as pf
+from perceptlab.profiling import timing as pf
 
 
 def test_count_parameters_linear_and_trainable_only():

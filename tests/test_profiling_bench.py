@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from perceptlab import profiling_bench as pb
+from perceptlab.profiling import bench as pb
 
 
 @pytest.mark.parametrize("name", pb.REFERENCE_NETS)

@@ -1,6 +1,6 @@
 import matplotlib
 
-from perceptlab import profiling_plots as pp
+from perceptlab.profiling import plots as pp
 
 
 def _texts(fig):

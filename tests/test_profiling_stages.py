@@ -3,7 +3,7 @@ import time
 import pytest
 from torch import nn
 
-from perceptlab import profiling_stages as ps
+from perceptlab.profiling import stages as ps
 
 
 def slow(n):

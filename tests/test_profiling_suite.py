@@ -4,7 +4,7 @@ import pytest
 import torch
 from torch import nn
 
-from perceptlab import profiling_suite as su
+from perceptlab.latency import suite as su
 
 
 def _row(model, threads, ms, device="cpu", share=0.1):
@@ -108,7 +108,7 @@ def test_rows_markdown_columns_and_missing_values():
 
 
 def test_time_models_counts_flops_once_per_model(monkeypatch):
-    from perceptlab import profiling as pf
+    from perceptlab.profiling import timing as pf
 
     calls = []
     real = pf.count_flops
@@ -129,7 +129,7 @@ def test_time_models_counts_flops_once_per_model(monkeypatch):
 
 
 def test_time_models_budget_counts_flops_in_the_sizing_call(monkeypatch):
-    from perceptlab import profiling as pf
+    from perceptlab.profiling import timing as pf
 
     calls, forwards = [], []
     real = pf.count_flops

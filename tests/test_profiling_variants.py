@@ -4,7 +4,7 @@ import pytest
 import torch
 from torch import nn
 
-from perceptlab import profiling_variants as pv
+from perceptlab.profiling import variants as pv
 
 
 class TwoHead(nn.Module):

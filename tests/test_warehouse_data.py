@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from perceptlab.sim import PinholeCamera
-from perceptlab.warehouse.dataset import load_annotations, load_camera, load_freespace
 from perceptlab.warehouse.depth import (
     _nearer_cluster_median,
     depth_to_range,
     ground_truth_distance,
     validate_keypoint_depth,
 )
+from perceptlab.warehouse.formats import load_annotations, load_camera, load_freespace
 from perceptlab.warehouse.twin import detector_keypoints, l515_camera, render_frame
 
 STUBS = Path(__file__).resolve().parents[1] / "data_stubs" / "warehouse"

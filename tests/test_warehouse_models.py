@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from perceptlab.profiling import count_parameters
+from perceptlab.profiling.timing import count_parameters
 from perceptlab.sim import PinholeCamera
-from perceptlab.warehouse.dataset import load_annotations, load_camera
+from perceptlab.warehouse.formats import load_annotations, load_camera
 from perceptlab.warehouse.fusion import ground_points, occupancy_image, people_on_map
 from perceptlab.warehouse.models import (
     HEATMAP_SIZE,

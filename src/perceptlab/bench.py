@@ -15,8 +15,8 @@ import platform
 import time
 import traceback
 
-from .io import write_json
-from .notebook import git_commit, repo_root
+from perceptlab.io import write_json
+from perceptlab.notebook import git_commit, repo_root
 
 # Dotted module paths under perceptlab; a module that does not exist (yet) is skipped.
 MODULES = (

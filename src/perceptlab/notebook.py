@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from .io import save_with, write_json
-from .seeding import resolve_device, seed_everything
+from perceptlab.io import save_with, write_json
+from perceptlab.seeding import resolve_device, seed_everything
 
 PROFILES = ("tiny", "full", "real")
 DATA_LABELS = {"tiny": "stub", "full": "synthetic twin"}

@@ -11,7 +11,7 @@ import argparse
 import sys
 import time
 
-from .notebook import PROFILES, repo_root
+from perceptlab.notebook import PROFILES, repo_root
 
 
 def notebooks(prefix: str = ""):
@@ -32,7 +32,7 @@ def main(argv=None) -> int:
         raise SystemExit("PROFILE=real needs DATA=/path/to/dataset")
     import papermill as pm
 
-    from .report import write_report
+    from perceptlab.report import write_report
 
     root = repo_root()
     out_dir = root / "results" / "notebooks"

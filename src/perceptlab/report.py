@@ -11,8 +11,8 @@ import json
 import sys
 from pathlib import Path
 
-from .io import write_text
-from .notebook import repo_root
+from perceptlab.io import write_text
+from perceptlab.notebook import repo_root
 
 MARK = {True: "reproduced", False: "not reproduced", None: "not testable here"}
 

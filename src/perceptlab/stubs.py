@@ -14,7 +14,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .notebook import repo_root
+from perceptlab.notebook import repo_root
 
 PACKAGES = ("fidelity", "camera_pose", "person", "warehouse", "pedestrians")
 

@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import torch
 
-from perceptlab.profiling import measure_latency
-
-from .features import VGG19FC7, find_vgg19_weights
+from perceptlab.camera_pose.features import VGG19FC7, find_vgg19_weights
+from perceptlab.profiling.timing import measure_latency
 
 CASES = ((224, 1, "fc7_batch1"), (224, 16, "fc7_batch16"), (128, 16, "fc7_128px_batch16"))
 

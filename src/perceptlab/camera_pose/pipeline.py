@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from sklearn.linear_model import RidgeCV
 
-from .experiment import (
+from perceptlab.camera_pose.experiment import (
     DOMAINS,
     TargetScaler,
     ckpt,
@@ -23,8 +23,8 @@ from .experiment import (
     torch_threads,
     train_regressor,
 )
-from .lsa import LSA
-from .models import (
+from perceptlab.camera_pose.lsa import LSA
+from perceptlab.camera_pose.models import (
     CombinedDomainModel,
     DomainRelationshipAgent,
     DomainSpecificAgent,

@@ -6,7 +6,7 @@ import cv2
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .report import MODEL_NAMES, MODELS
+from perceptlab.camera_pose.paper import MODEL_NAMES, MODELS
 
 
 def sample_images(domains: dict, per_row: int = 6, scenes=("Dome", "Map")):

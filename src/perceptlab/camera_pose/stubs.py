@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .twins import write_twins
+from perceptlab.camera_pose.twin import write_twins
 
 STUB_COUNTS = {"dome_train": 24, "dome_test": 8, "map_train": 24, "map_test": 8}
 STUB_SIZE = 64

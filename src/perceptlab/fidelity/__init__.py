@@ -24,37 +24,42 @@ Public names:
   memo notebook 02 shares), :mod:`.plots`, :mod:`.bench`.
 """
 
-from .flights import Flight, imu_measurements, plan_waypoints, sample_flight
-from .labels import ErrorRateLabels, error_rate_labels, finite_difference, labels_from_files
-from .odometry import RGBDOdometry, TrackInfo, run_on_sequence
-from .stubs import stub_config, write_stubs
-from .tum import (
-                  ImuData,
-                  Intrinsics,
-                  Sequence,
-                  Trajectory,
-                  TumFormatError,
-                  associate,
-                  load_sequence,
-                  read_blank,
-                  read_file_list,
-                  read_imu,
-                  read_intrinsics,
-                  read_trajectory,
-                  write_file_list,
-                  write_imu,
-                  write_intrinsics,
-                  write_trajectory,
+from perceptlab.fidelity.flights import Flight, imu_measurements, plan_waypoints, sample_flight
+from perceptlab.fidelity.formats import (
+    ImuData,
+    Intrinsics,
+    Sequence,
+    Trajectory,
+    TumFormatError,
+    associate,
+    load_sequence,
+    read_blank,
+    read_file_list,
+    read_imu,
+    read_intrinsics,
+    read_trajectory,
+    write_file_list,
+    write_imu,
+    write_intrinsics,
+    write_trajectory,
 )
-from .twin import (
-                  TwinConfig,
-                  ensure_twin,
-                  flight_dirs,
-                  full_config,
-                  generate_twin,
-                  simulate_flight,
-                  tango_room,
-                  write_flight,
+from perceptlab.fidelity.labels import (
+    ErrorRateLabels,
+    error_rate_labels,
+    finite_difference,
+    labels_from_files,
+)
+from perceptlab.fidelity.odometry import RGBDOdometry, TrackInfo, run_on_sequence
+from perceptlab.fidelity.stubs import stub_config, write_stubs
+from perceptlab.fidelity.twin import (
+    TwinConfig,
+    ensure_twin,
+    flight_dirs,
+    full_config,
+    generate_twin,
+    simulate_flight,
+    tango_room,
+    write_flight,
 )
 
 __all__ = [

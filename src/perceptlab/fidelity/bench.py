@@ -17,13 +17,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..geometry import se3_inverse
-from ..sim import render
-from .feature_memo import image_features_of
-from .features import image_features
-from .flights import plan_waypoints, sample_flight
-from .odometry import RGBDOdometry
-from .twin import TwinConfig, camera_of, tango_room
+from perceptlab.fidelity.feature_memo import image_features_of
+from perceptlab.fidelity.features import image_features
+from perceptlab.fidelity.flights import plan_waypoints, sample_flight
+from perceptlab.fidelity.odometry import RGBDOdometry
+from perceptlab.fidelity.twin import TwinConfig, camera_of, tango_room
+from perceptlab.geometry import se3_inverse
+from perceptlab.sim import render
 
 
 def _rate(fn, items) -> float:

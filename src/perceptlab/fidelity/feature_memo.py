@@ -16,9 +16,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from perceptlab.fidelity.features import FEATURE_NAMES, image_features
 from perceptlab.io import atomic_path
-
-from .features import FEATURE_NAMES, image_features
 
 MEMO_NAME = "image_features.npz"
 # bump when image_features changes: a memo of another version is ignored and rewritten

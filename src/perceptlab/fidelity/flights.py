@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import so3_log
+from perceptlab.geometry import so3_log
 
 GRAVITY = 9.81  # m/s^2
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import apply_alignment, umeyama_alignment
-from .tum import Trajectory, TumFormatError, associate
+from perceptlab.fidelity.formats import Trajectory, TumFormatError, associate
+from perceptlab.geometry import apply_alignment, umeyama_alignment
 
 
 @dataclass(frozen=True)
@@ -101,7 +101,7 @@ def error_rate_labels(estimate: Trajectory, groundtruth: Trajectory, max_dt: flo
 
 def labels_from_files(estimate_path, groundtruth_path, **kw) -> ErrorRateLabels:
     """:func:`error_rate_labels` of two TUM trajectory files."""
-    from .tum import read_trajectory
+    from perceptlab.fidelity.formats import read_trajectory
 
     return error_rate_labels(read_trajectory(Path(estimate_path)),
                              read_trajectory(Path(groundtruth_path)), **kw)

@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from ..geometry import rotation_angle_deg, rotmat_to_quat, se3_inverse, so3_exp
-from ..notebook import check_choice, check_range
-from .tum import Trajectory
+from perceptlab.fidelity.formats import Trajectory
+from perceptlab.geometry import rotation_angle_deg, rotmat_to_quat, se3_inverse, so3_exp
+from perceptlab.notebook import check_choice, check_range
 
 
 def _rigid(T: np.ndarray) -> np.ndarray:
@@ -220,7 +220,7 @@ class RGBDOdometry:
 
 
 def run_on_sequence(seq, progress: bool = False, **kw) -> tuple[Trajectory, list[TrackInfo]]:
-    """Run :class:`RGBDOdometry` on a loaded :class:`~perceptlab.fidelity.tum.Sequence`."""
+    """Run :class:`RGBDOdometry` on a loaded :class:`~perceptlab.fidelity.formats.Sequence`."""
     vo = RGBDOdometry(seq.intrinsics.K, **kw)
     frames = ((seq.frame_t[i], seq.gray(i), seq.depth(i)) for i in range(len(seq)))
     return vo.run(frames, progress=progress)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .twin import TwinConfig, generate_twin
+from perceptlab.fidelity.twin import TwinConfig, generate_twin
 
 # Small enough to commit (about 1.5 MB), long enough for train/val/test blocks of time;
 # lighter sensor noise than the full twin, because noise is what PNG cannot compress.

@@ -19,14 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import rotmat_to_quat, se3_inverse
-from ..io import write_json, write_text
-from ..sim import PinholeCamera, render, sensors
-from ..sim import textures as tx
-from ..sim.scenes import CLUTTER, SHEET, WALL, clutter_boxes, room, wall_panel
-from .flights import imu_measurements, plan_waypoints, sample_flight
-from .odometry import RGBDOdometry
-from .tum import (
+from perceptlab.fidelity.flights import imu_measurements, plan_waypoints, sample_flight
+from perceptlab.fidelity.formats import (
     Intrinsics,
     write_depth,
     write_file_list,
@@ -35,6 +29,12 @@ from .tum import (
     write_rgb,
     write_trajectory,
 )
+from perceptlab.fidelity.odometry import RGBDOdometry
+from perceptlab.geometry import rotmat_to_quat, se3_inverse
+from perceptlab.io import write_json, write_text
+from perceptlab.sim import PinholeCamera, render, sensors
+from perceptlab.sim import textures as tx
+from perceptlab.sim.scenes import CLUTTER, SHEET, WALL, clutter_boxes, room, wall_panel
 
 BLANK_CLASSES = (SHEET,)  # class ids counted as blank (featureless) in view
 
@@ -169,7 +169,7 @@ def simulate_flight(cfg: TwinConfig, index: int, progress: bool = False) -> Rend
                         for t, c, d in zip(frame_t, rgbs, depths))
     est_T = np.tile(np.eye(4), (len(est), 1, 1))
     est_T[:, :3, 3] = est.xyz
-    from ..geometry import quat_to_rotmat
+    from perceptlab.geometry import quat_to_rotmat
     est_T[:, :3, :3] = quat_to_rotmat(est.q)
     return RenderedFlight(frame_t, rgbs, depths, np.array(blank), t0 + t_fine, gt_T, imu,
                           est.t, est_T, np.array([i.tracked for i in infos]))

@@ -6,7 +6,7 @@ The skeleton twin (:mod:`.motion`, :mod:`.twin`), OpenPose JSON in and out
 people (:mod:`.proximity`) and the end-to-end output (:mod:`.pipeline`).
 """
 
-from .motion import ACTIONS
-from .pipeline import PipelineModels, build_frame, build_models, run_pipeline
+from perceptlab.pedestrians.motion import ACTIONS
+from perceptlab.pedestrians.pipeline import PipelineModels, build_frame, build_models, run_pipeline
 
 __all__ = ["ACTIONS", "PipelineModels", "build_frame", "build_models", "run_pipeline"]

@@ -9,9 +9,8 @@ ten times slower than one; set ``threads`` for an idle one).
 
 from __future__ import annotations
 
-from perceptlab.profiling import measure_latency
-
-from .pipeline import build_frame, build_models, run_pipeline
+from perceptlab.pedestrians.pipeline import build_frame, build_models, run_pipeline
+from perceptlab.profiling.timing import measure_latency
 
 
 def run(quick: bool = False, threads: int = 1) -> dict:

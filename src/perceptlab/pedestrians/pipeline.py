@@ -15,12 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .actions import person_samples, predict_proba, scene_sample
-from .headpose import camera_matrix, estimate_head_pose
-from .motion import ACTIONS
-from .proximity import TORSO_PRIOR_M, pair_distances
-from .stgcn import STGCN
-from .twin import IMAGE_SIZE, simulate
+from perceptlab.pedestrians.actions import person_samples, predict_proba, scene_sample
+from perceptlab.pedestrians.headpose import camera_matrix, estimate_head_pose
+from perceptlab.pedestrians.motion import ACTIONS
+from perceptlab.pedestrians.proximity import TORSO_PRIOR_M, pair_distances
+from perceptlab.pedestrians.stgcn import STGCN
+from perceptlab.pedestrians.twin import IMAGE_SIZE, simulate
 
 
 @dataclass

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from perceptlab.pedestrians.graph import EDGES, SUBSETS, spatial_partitions
+from perceptlab.pedestrians.headpose import gaze_segment
 from perceptlab.sim.body import OPENPOSE18, BodyPose, BodyShape, body_joints, keypoints
-
-from .graph import EDGES, SUBSETS, spatial_partitions
-from .headpose import gaze_segment
 
 _SUBSET_COLORS = ("tab:green", "tab:blue", "tab:red")
 
@@ -111,7 +110,7 @@ def plot_annotated_frame(people: np.ndarray, records: list[dict], image_size, he
     direction where the head pose is known, and the distances between centroids."""
     import matplotlib.pyplot as plt
 
-    from .openpose_io import centroid
+    from perceptlab.pedestrians.formats import centroid
 
     w, h = image_size
     fig, ax = plt.subplots(figsize=(8, 6))

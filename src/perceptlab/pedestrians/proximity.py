@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .actions import torso_length_px
-from .openpose_io import centroid
+from perceptlab.pedestrians.actions import torso_length_px
+from perceptlab.pedestrians.formats import centroid
 
 TORSO_PRIOR_M = 0.50
 

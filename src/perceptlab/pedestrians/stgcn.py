@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .graph import spatial_partitions
+from perceptlab.pedestrians.graph import spatial_partitions
 
 FULL_CHANNELS = (64, 64, 64, 64, 128, 128, 128, 256, 256, 256)
 FULL_STRIDES = (1, 1, 1, 1, 2, 1, 1, 2, 1, 1)

@@ -2,7 +2,7 @@
 
 ``write_stubs(out_dir, seed)`` writes 6 training and 2 validation single-person clips per
 action and 4 scenes of 3-4 pedestrians, 20 frames each (about 1.2 MB), in the on-disk
-form described in :mod:`perceptlab.pedestrians.data`. Deterministic for a given seed.
+form described in :mod:`perceptlab.pedestrians.clips`. Deterministic for a given seed.
 ``FULL_CONFIG`` is the twin notebook 07 generates into data/pedestrians on profile full
 (20 + 8 clips per action, 24 scenes of 2-5 pedestrians), bounded so that the full
 10-block ST-GCN trains in a few minutes on two CPU cores.
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .data import generate_twin, write_dataset
+from perceptlab.pedestrians.clips import generate_twin, write_dataset
 
 TINY_CONFIG = {"version": 1, "per_action": {"train": 6, "val": 2}, "n_scenes": 4,
                "people": [3, 4], "n_frames": 20}

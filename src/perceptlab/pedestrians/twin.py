@@ -17,10 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perceptlab.geometry import look_at, se3_inverse
+from perceptlab.pedestrians.motion import ACTIONS, ActionStyle, action_pose, travel_speed
 from perceptlab.sim.body import OPENPOSE18, body_joints, keypoints
 from perceptlab.sim.camera import PinholeCamera
-
-from .motion import ACTIONS, ActionStyle, action_pose, travel_speed
 
 IMAGE_SIZE = (640, 480)
 HFOV_DEG = 70.0

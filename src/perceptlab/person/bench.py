@@ -15,9 +15,9 @@ import numpy as np
 def run(quick: bool = False) -> dict:
     from threadpoolctl import threadpool_limits
 
-    from .proposals import RegionProposer
-    from .scenes import KINECT2
-    from .twin import full_frame, person_identities
+    from perceptlab.person.proposals import RegionProposer
+    from perceptlab.person.scenes import KINECT2
+    from perceptlab.person.twin import full_frame, person_identities
 
     rng = np.random.default_rng(0)
     shapes = person_identities(4, rng)
@@ -33,7 +33,7 @@ def run(quick: bool = False) -> dict:
                 n_props.append(len(props))
         known = []
         for fr in frames:
-            from .proposals import plane_from_pose
+            from perceptlab.person.proposals import plane_from_pose
 
             t0 = time.perf_counter()
             proposer.propose(fr.depth, plane_from_pose(fr.T_cw))

@@ -9,8 +9,7 @@ import torch
 from scipy.stats import rankdata
 
 from perceptlab.metrics import angular_mae_deg, balanced_accuracy, det_curve, f1_score
-
-from .data import eval_batches, preprocess, task_mask
+from perceptlab.person.batches import eval_batches, preprocess, task_mask
 
 # validation key and direction of each task's metric
 TASK_METRIC = {"orientation": ("orientation_mae_deg", "min"), "posture": ("posture_bacc", "max"),

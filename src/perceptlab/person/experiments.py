@@ -16,12 +16,24 @@ import numpy as np
 from scipy.stats import rankdata
 from tqdm.auto import tqdm
 
-from .data import stack_records
-from .evaluation import TASK_METRIC, own_best_epoch, predict, rank_sum_epoch, task_metrics
-from .losses import eq2_weights
-from .lr_grid import GridSearch, search_lr
-from .models import TASKS
-from .training import TrainConfig, TrainResult, epoch_model, split_metrics, train_person_net
+from perceptlab.person.batches import stack_records
+from perceptlab.person.evaluation import (
+    TASK_METRIC,
+    own_best_epoch,
+    predict,
+    rank_sum_epoch,
+    task_metrics,
+)
+from perceptlab.person.losses import eq2_weights
+from perceptlab.person.lr_grid import GridSearch, search_lr
+from perceptlab.person.models import TASKS
+from perceptlab.person.training import (
+    TrainConfig,
+    TrainResult,
+    epoch_model,
+    split_metrics,
+    train_person_net,
+)
 
 
 class SplitCache:

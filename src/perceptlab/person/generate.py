@@ -17,8 +17,7 @@ import cv2
 import numpy as np
 
 from perceptlab.io import atomic_path, write_json
-
-from .nicr import (
+from perceptlab.person.formats import (
     FRAMES_DIR,
     MT_DIR,
     OR_DIR,
@@ -27,8 +26,8 @@ from .nicr import (
     write_multitask_sample,
     write_orientation_sample,
 )
-from .scenes import KINECT2, POSTURES
-from .twin import (
+from perceptlab.person.scenes import KINECT2, POSTURES
+from perceptlab.person.twin import (
     BUILDINGS,
     SPLITS,
     TwinFrame,

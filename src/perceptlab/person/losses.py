@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from .data import task_mask
+from perceptlab.person.batches import task_mask
 
 
 def von_mises_loss(pred: torch.Tensor, theta_deg: torch.Tensor, kappa: float = 1.0) -> torch.Tensor:

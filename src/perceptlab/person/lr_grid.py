@@ -16,9 +16,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from perceptlab.io import write_json
-
-from .evaluation import rank_sum_epoch
-from .training import TrainConfig, TrainResult, split_metrics, train_person_net
+from perceptlab.person.evaluation import rank_sum_epoch
+from perceptlab.person.training import TrainConfig, TrainResult, split_metrics, train_person_net
 
 # Section V-A: "SGD with momentum of 0.9 and Adam with initial learning rates of
 # {0.001, 0.01, 0.05, 0.1, 0.2} and {0.0001, 0.0005, 0.001, 0.01}, respectively"

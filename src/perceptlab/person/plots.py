@@ -5,7 +5,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .nicr import POSTURE_CLASSES
+from perceptlab.person.formats import POSTURE_CLASSES
 
 POSTURE_COLORS = {0: "tab:red", 1: "tab:blue", 2: "tab:green", -1: "tab:gray"}
 
@@ -95,8 +95,8 @@ def lr_grid_figure(search: dict, title: str = ""):
     """Validation metric against the initial learning rate, one line per optimizer and one
     panel per task; the chosen point circled. ``search`` is one backbone's entry of
     :func:`.experiments.single_task_baselines`' third output."""
-    from .evaluation import TASK_METRIC
-    from .lr_grid import parse_point
+    from perceptlab.person.evaluation import TASK_METRIC
+    from perceptlab.person.lr_grid import parse_point
 
     tasks = list(search)
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.6 * len(tasks), 3.0), squeeze=False)

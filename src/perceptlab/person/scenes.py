@@ -5,7 +5,7 @@ A person's *upper body orientation* (the label) is the angle, counter-clockwise 
 from above, between the way the upper body faces and the line from the person to the
 camera: 0 deg faces the camera, 90 deg faces the image's right, 180 deg shows the back.
 A horizontal image flip mirrors the scene about the camera's vertical plane and maps
-theta to 360 - theta (:func:`perceptlab.person.data.flip_orientation`).
+theta to 360 - theta (:func:`perceptlab.person.batches.flip_orientation`).
 """
 
 from __future__ import annotations

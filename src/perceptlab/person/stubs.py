@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .generate import TwinConfig, write_twin
+from perceptlab.person.generate import TwinConfig, write_twin
 
 STUB_CONFIG = TwinConfig(n_identities=6, n_orientation_only=3, n_shared=2, per_posture=2,
                          per_orientation_person=4, per_building=3, min_distance=5.0,

@@ -18,13 +18,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from perceptlab.person.batches import MixedLoader, subset, task_mask
+from perceptlab.person.evaluation import (
+    TASK_METRIC,
+    best_threshold,
+    predict,
+    rank_sum_epoch,
+    task_metrics,
+)
+from perceptlab.person.losses import task_losses
+from perceptlab.person.models import TASKS, build_person_net
 from perceptlab.train import fit
 from perceptlab.weighting import make_weighting, weighting_step_fn
-
-from .data import MixedLoader, subset, task_mask
-from .evaluation import TASK_METRIC, best_threshold, predict, rank_sum_epoch, task_metrics
-from .losses import task_losses
-from .models import TASKS, build_person_net
 
 
 @dataclass(frozen=True)

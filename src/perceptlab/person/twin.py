@@ -24,12 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perceptlab.sim import PinholeCamera, Rectangle, render
-from perceptlab.sim.sensors import add_depth_holes, add_depth_noise
-from perceptlab.sim.textures import solid
-
-from .proposals import Proposal, RegionProposer, match_persons, plane_from_pose
-from .scenes import (
+from perceptlab.person.proposals import Proposal, RegionProposer, match_persons, plane_from_pose
+from perceptlab.person.scenes import (
     KINECT2,
     POSTURES,
     PersonSpec,
@@ -39,6 +35,9 @@ from .scenes import (
     robot_camera,
     scene_object,
 )
+from perceptlab.sim import PinholeCamera, Rectangle, render
+from perceptlab.sim.sensors import add_depth_holes, add_depth_noise
+from perceptlab.sim.textures import solid
 
 OCCLUDED_VISIBLE = 0.6
 # building -> (split, object kinds, size scale); the paper splits non-persons by building
@@ -262,7 +261,7 @@ def frame_proposals(frame_depth, proposer: RegionProposer | None = None) -> list
 
 def evaluate_proposals(frames) -> dict:
     """Proposals and person matches for each TwinFrame; recall over all visible persons."""
-    from .proposals import proposal_recall
+    from perceptlab.person.proposals import proposal_recall
 
     out = {"proposals": [], "labels": [], "matched": [], "n_persons": []}
     for fr in frames:

@@ -7,10 +7,10 @@ instance and class masks. :mod:`.sensors` turns the ideal images into sensor-lik
 :mod:`.scenes` builds rooms and clutter, and :mod:`.body` builds articulated people.
 """
 
-from .camera import PinholeCamera
-from .primitives import Box, Capsule, Ellipsoid, Rectangle, Sphere
-from .render import Frame, render, screen_bounds
-from .textures import Texture
+from perceptlab.sim.camera import PinholeCamera
+from perceptlab.sim.primitives import Box, Capsule, Ellipsoid, Rectangle, Sphere
+from perceptlab.sim.render import Frame, render, screen_bounds
+from perceptlab.sim.textures import Texture
 
 __all__ = [
     "PinholeCamera",

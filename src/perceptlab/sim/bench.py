@@ -7,9 +7,9 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from .camera import PinholeCamera
-from .render import render
-from .scenes import benchmark_room
+from perceptlab.sim.camera import PinholeCamera
+from perceptlab.sim.render import render
+from perceptlab.sim.scenes import benchmark_room
 
 
 def run(quick: bool = False) -> dict:

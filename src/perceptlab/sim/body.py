@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .primitives import Capsule, Sphere
+from perceptlab.sim.primitives import Capsule, Sphere
 
 JOINTS = (
     "pelvis",

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .textures import Texture, solid
+from perceptlab.sim.textures import Texture, solid
 
 _INF = np.inf
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import PinholeCamera
+from perceptlab.sim.camera import PinholeCamera
 
 # The 12 edges of the 8 corners produced by primitives._box_corners (bit i flips axis i).
 _EDGES = np.array([(i, i ^ bit) for i in range(8) for bit in (1, 2, 4) if i < i ^ bit])

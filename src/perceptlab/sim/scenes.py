@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import textures as tx
-from .primitives import Box, Rectangle
+from perceptlab.sim import textures as tx
+from perceptlab.sim.primitives import Box, Rectangle
 
 WALL, FLOOR, CEILING, CLUTTER, SHEET = 1, 2, 3, 4, 5  # class ids used by room scenes
 
@@ -115,7 +115,7 @@ def benchmark_room(seed: int = 0):
     A 6 x 6 x 3 m room (6 planes), six posters/sheets on its walls, ten clutter boxes.
     Returns (primitives, T_cw) with the camera in a corner looking across the room.
     """
-    from ..geometry import look_at, se3_inverse
+    from perceptlab.geometry import look_at, se3_inverse
 
     rng = np.random.default_rng(seed)
     prims = room(6.0, 6.0, 3.0, rng)

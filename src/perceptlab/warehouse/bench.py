@@ -19,12 +19,11 @@ def _median_ms(fn, repeats: int) -> float:
 
 
 def run(quick: bool = False) -> dict:
-    from perceptlab.profiling import measure_latency
-
-    from .depth import validate_keypoint_depth
-    from .localization import KeypointRefiner, MonoLocoBaseline
-    from .models import FreeSpaceNet, KeypointNet, MultiTaskNet
-    from .twin import l515_camera, render_frame
+    from perceptlab.profiling.timing import measure_latency
+    from perceptlab.warehouse.depth import validate_keypoint_depth
+    from perceptlab.warehouse.localization import KeypointRefiner, MonoLocoBaseline
+    from perceptlab.warehouse.models import FreeSpaceNet, KeypointNet, MultiTaskNet
+    from perceptlab.warehouse.twin import l515_camera, render_frame
 
     reps = 2 if quick else 8
     rng = np.random.default_rng(0)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import camera_pose
+from perceptlab.warehouse.scene import camera_pose
 
 
 def ground_points(

@@ -13,8 +13,7 @@ import torch
 from torch import nn
 
 from perceptlab.metrics import linear_fit_stats, mae, max_ae
-
-from .depth import CONFIDENCE_THRESHOLD, depth_to_range
+from perceptlab.warehouse.depth import CONFIDENCE_THRESHOLD, depth_to_range
 
 DEPTH_NORM = 10.0  # m: token depths are divided by this to keep inputs near unit scale
 

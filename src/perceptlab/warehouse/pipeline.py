@@ -9,11 +9,10 @@ import numpy as np
 import torch
 
 from perceptlab.metrics import delta_mtl
-from perceptlab.profiling import count_parameters, measure_latency
-
-from .dataset import Annotations, read_depth
-from .depth import validate_keypoint_depth
-from .localization import (
+from perceptlab.profiling.timing import count_parameters, measure_latency
+from perceptlab.warehouse.depth import validate_keypoint_depth
+from perceptlab.warehouse.formats import Annotations, read_depth
+from perceptlab.warehouse.localization import (
     KeypointRefiner,
     MonoLocoBaseline,
     localization_metrics,
@@ -23,8 +22,13 @@ from .localization import (
     refinement_tokens,
     train_regressor,
 )
-from .models import FreeSpaceNet, KeypointNet, MultiTaskNet, example_inputs
-from .training import free_space_metrics, net_fns, predict_free_space, predict_keypoints
+from perceptlab.warehouse.models import FreeSpaceNet, KeypointNet, MultiTaskNet, example_inputs
+from perceptlab.warehouse.training import (
+    free_space_metrics,
+    net_fns,
+    predict_free_space,
+    predict_keypoints,
+)
 
 TABLE3_METHODS = (
     "equal",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .depth import CONFIDENCE_THRESHOLD
+from perceptlab.warehouse.depth import CONFIDENCE_THRESHOLD
 
 SKELETON = (
     (0, 1),

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .twin import write_twin
+from perceptlab.warehouse.twin import write_twin
 
 STUB_FRAMES = 20
 STUB_SCALE = 0.25

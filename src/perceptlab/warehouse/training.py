@@ -18,10 +18,15 @@ import torch.nn.functional as F
 from torch import nn
 
 from perceptlab.metrics import iou, miou, obstacle_recall
+from perceptlab.warehouse.formats import Annotations, load_freespace
+from perceptlab.warehouse.models import (
+    FreeSpaceNet,
+    KeypointNet,
+    MultiTaskNet,
+    decode_heatmaps,
+    keypoint_head_loss,
+)
 from perceptlab.weighting import make_weighting, weighting_step_fn
-
-from .dataset import Annotations, load_freespace
-from .models import FreeSpaceNet, KeypointNet, MultiTaskNet, decode_heatmaps, keypoint_head_loss
 
 
 @dataclass

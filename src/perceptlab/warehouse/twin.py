@@ -33,9 +33,8 @@ import numpy as np
 from perceptlab.io import write_bytes, write_json, write_text
 from perceptlab.sim import PinholeCamera, render
 from perceptlab.sim import sensors as sn
-
-from .depth import ground_truth_distance, validate_keypoint_depth
-from .scene import (
+from perceptlab.warehouse.depth import ground_truth_distance, validate_keypoint_depth
+from perceptlab.warehouse.scene import (
     CAMERA_HEIGHT,
     CAMERA_PITCH_DEG,
     FREE_SPACE_CLASSES,

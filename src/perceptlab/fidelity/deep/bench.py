@@ -17,8 +17,8 @@ import cv2
 import numpy as np
 import torch
 
-from perceptlab.fidelity.flow import farneback_flow
-from perceptlab.fidelity.squeezenet import OdometryErrorSqueezeNet
+from perceptlab.fidelity.deep.flow import farneback_flow
+from perceptlab.fidelity.deep.squeezenet import OdometryErrorSqueezeNet
 
 
 def _median_seconds(fn, repeats: int, warmup: int = 1) -> float:

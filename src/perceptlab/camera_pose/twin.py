@@ -26,18 +26,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perceptlab.geometry import look_at, se3_inverse
-from perceptlab.io import write_json
-from perceptlab.sim import Box, PinholeCamera, Rectangle, Sphere, render
-from perceptlab.sim import textures as tx
-from perceptlab.sim.body import BodyPose, BodyShape, body_joints, body_primitives
-
-from .formats import (
+from perceptlab.camera_pose.formats import (
     PanopticCamera,
     panoptic_to_cambridge,
     write_cambridge,
     write_panoptic_calibration,
 )
+from perceptlab.geometry import look_at, se3_inverse
+from perceptlab.io import write_json
+from perceptlab.sim import Box, PinholeCamera, Rectangle, Sphere, render
+from perceptlab.sim import textures as tx
+from perceptlab.sim.body import BodyPose, BodyShape, body_joints, body_primitives
 
 MAP_LOCATIONS = ("nadir_square", "stadthaus", "rathaus", "obelisk_square")
 MAP_CENTRES = {"nadir_square": (0.0, 0.0), "stadthaus": (400.0, 0.0),

@@ -21,10 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from perceptlab.io import write_json
-
-from .motion import ACTIONS
-from .openpose_io import frame_name, read_clip, write_frame
-from .twin import Capture, DetectorNoise, simulate
+from perceptlab.pedestrians.formats import frame_name, read_clip, write_frame
+from perceptlab.pedestrians.motion import ACTIONS
+from perceptlab.pedestrians.twin import Capture, DetectorNoise, simulate
 
 SPLITS = ("train", "val", "scene")
 
@@ -75,7 +74,7 @@ def load_dataset(root) -> tuple[dict, list[Clip]]:
     root = Path(root)
     path = root / "dataset.json"
     if not path.exists():
-        raise FileNotFoundError(f"{path}: no dataset index (see perceptlab.pedestrians.data)")
+        raise FileNotFoundError(f"{path}: no dataset index (see perceptlab.pedestrians.clips)")
     try:
         meta = json.loads(path.read_text())
     except json.JSONDecodeError as exc:

@@ -26,8 +26,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from perceptlab.fidelity.deep_data import TensorBatches
-from perceptlab.fidelity.squeezenet import OdometryErrorSqueezeNet
+from perceptlab.fidelity.deep.batches import TensorBatches
+from perceptlab.fidelity.deep.squeezenet import OdometryErrorSqueezeNet
 from perceptlab.train import FitResult, fit
 
 __all__ = ["ImuFlowLSTM", "ConvLSTMClassifier", "SqueezeNetLSTM", "training_windows",

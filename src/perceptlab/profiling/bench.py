@@ -14,8 +14,8 @@ import torch
 import torchvision
 from torch import nn
 
-from .profiling import cuda_status, peak_gflops_table, profile_model, thread_counts
-from .profiling_variants import compare_variants
+from perceptlab.profiling.timing import cuda_status, peak_gflops_table, profile_model, thread_counts
+from perceptlab.profiling.variants import compare_variants
 
 REFERENCE_NETS = ("mobilenet_v2_0.25", "mobilenet_v2_1.0", "resnet18")
 

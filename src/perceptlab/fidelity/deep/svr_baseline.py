@@ -2,24 +2,24 @@
 
 An adapter, not a second implementation: the features are
 :func:`perceptlab.fidelity.features.image_features` (LBP + BRISK + Harris) and the model
-:func:`perceptlab.fidelity.regressors.make_regressor` ("svm_gaussian", MATLAB's ``fitrsvm``
-defaults). Features are memoised per image next to the flow cache, in the memo notebook 01
-fills too. The SVR is trained on the training rows of the same :class:`DeepDataset` and
-scored on the same validation and test rows as the deep models, on the same label (the
-error-norm rate), and also on the label the paper's SVR used (the mean of the per-axis
-rates).
+:func:`perceptlab.fidelity.classical.regressors.make_regressor` ("svm_gaussian",
+MATLAB's ``fitrsvm`` defaults). Features are memoised per image next to the flow cache,
+in the memo notebook 01 fills too. The SVR is trained on the training rows of the same
+:class:`DeepDataset` and scored on the same validation and test rows as the deep models,
+on the same label (the error-norm rate), and also on the label the paper's SVR used (the
+mean of the per-axis rates).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from perceptlab.fidelity.deep_baselines import BaselineResult
-from perceptlab.fidelity.deep_dataset import DeepDataset
-from perceptlab.fidelity.deep_eval import regression_scores
-from perceptlab.fidelity.deep_workers import features_job
+from perceptlab.fidelity.classical.regressors import make_regressor
+from perceptlab.fidelity.deep.baselines import BaselineResult
+from perceptlab.fidelity.deep.dataset import DeepDataset
+from perceptlab.fidelity.deep.evaluation import regression_scores
+from perceptlab.fidelity.deep.workers import features_job
 from perceptlab.fidelity.feature_memo import memo_covers, memo_path
-from perceptlab.fidelity.regressors import make_regressor
 
 __all__ = ["svr_features", "run_svr"]
 

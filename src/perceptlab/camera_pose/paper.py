@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .experiment import DOMAINS, PAPER_TABLE1, PAPER_TABLE2
+from perceptlab.camera_pose.experiment import DOMAINS, PAPER_TABLE1, PAPER_TABLE2
 
 MODELS = ("single", "ensemble_a", "ensemble_b")
 MODEL_NAMES = {"single": "combined-domain single model", "ensemble_a": "ensemble CNN (Method A)",

@@ -9,11 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .feature_memo import image_features_of, memo_path
-from .features import blank_fraction_from_image
-from .labels import ErrorRateLabels, error_rate_labels
-from .odometry import run_on_sequence
-from .tum import Sequence, Trajectory, associate, load_sequence, read_blank
+from perceptlab.fidelity.feature_memo import image_features_of, memo_path
+from perceptlab.fidelity.features import blank_fraction_from_image
+from perceptlab.fidelity.formats import Sequence, Trajectory, associate, load_sequence, read_blank
+from perceptlab.fidelity.labels import ErrorRateLabels, error_rate_labels
+from perceptlab.fidelity.odometry import run_on_sequence
 
 
 @dataclass

@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from perceptlab.fidelity.deep.flow import sequence_inputs
 from perceptlab.fidelity.feature_memo import image_features_of
-from perceptlab.fidelity.flow import sequence_inputs
 
 __all__ = ["inputs_job", "features_job"]
 
 
 def inputs_job(args) -> dict[str, np.ndarray]:
-    """``(files, cache_dir, size)`` -> :func:`perceptlab.fidelity.flow.sequence_inputs`."""
+    """``(files, cache_dir, size)`` -> :func:`perceptlab.fidelity.deep.flow.sequence_inputs`."""
     files, cache_dir, size = args
     return sequence_inputs(files, cache_dir, size=size)
 

@@ -1,9 +1,9 @@
 """Per-image arrays for the deep models of paper 003: inputs, IMU, labels, splits.
 
 :func:`load_deep_dataset` reads every sequence of a data folder with the notebook 01
-loaders (:func:`perceptlab.fidelity.tum.load_sequence`, the error-rate labels of
+loaders (:func:`perceptlab.fidelity.formats.load_sequence`, the error-rate labels of
 :func:`perceptlab.fidelity.labels.error_rate_labels`), computes (or reuses) the cached
-flow inputs of :func:`perceptlab.fidelity.flow.sequence_inputs`, and aggregates the IMU
+flow inputs of :func:`perceptlab.fidelity.deep.flow.sequence_inputs`, and aggregates the IMU
 per image, giving one row per labelled image. :func:`split_by_sequence` splits by flight
 (or by contiguous blocks of time when there are too few flights), never by shuffling
 neighbouring frames apart, because the paper warns its samples are correlated.
@@ -16,12 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from perceptlab.fidelity.deep_workers import inputs_job
-from perceptlab.fidelity.flow import cached_sequence_inputs, sequence_inputs
+from perceptlab.fidelity.classical.regressors import contiguous_splits
+from perceptlab.fidelity.deep.flow import cached_sequence_inputs, sequence_inputs
+from perceptlab.fidelity.deep.workers import inputs_job
+from perceptlab.fidelity.formats import associate, load_sequence, read_blank
 from perceptlab.fidelity.labels import error_rate_labels
 from perceptlab.fidelity.odometry import run_on_sequence
-from perceptlab.fidelity.regressors import contiguous_splits
-from perceptlab.fidelity.tum import associate, load_sequence, read_blank
 from perceptlab.fidelity.twin import flight_dirs
 
 __all__ = ["DeepDataset", "imu_per_image", "load_deep_dataset", "split_by_sequence"]
@@ -159,8 +159,8 @@ def load_deep_dataset(data_dir, cache_root, *, size=(64, 48), max_dt: float = 0.
 def split_by_sequence(seq, val_frac: float = 0.2, test_frac: float = 0.2
                       ) -> dict[str, np.ndarray]:
     """Train / validation / test row indices: notebook 01's
-    :func:`perceptlab.fidelity.regressors.contiguous_splits`, so both notebooks score on the
-    same images. With at least 3 sequences whole flights (the last for test, the one
+    :func:`perceptlab.fidelity.classical.regressors.contiguous_splits`, so both notebooks
+    score on the same images. With at least 3 sequences whole flights (the last for test, the one
     before for validation); with fewer, contiguous blocks of time in every sequence.
     Returns {"train", "val", "test"} -> sorted (M,) int64 indices.
     """

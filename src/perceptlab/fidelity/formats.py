@@ -28,8 +28,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..geometry import pose_from_quat_t, quat_canonical
-from ..io import atomic_path, write_json, write_text
+from perceptlab.geometry import pose_from_quat_t, quat_canonical
+from perceptlab.io import atomic_path, write_json, write_text
 
 DEPTH_FACTOR = 5000.0  # TUM: a 16-bit depth value of 5000 is one metre
 

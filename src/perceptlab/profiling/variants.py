@@ -31,7 +31,7 @@ from collections.abc import Callable, Mapping
 import torch
 from torch import nn
 
-from .profiling import cuda_status, interleaved_latency, measure_latency
+from perceptlab.profiling.timing import cuda_status, interleaved_latency, measure_latency
 
 __all__ = ["VARIANTS", "VariantUnavailable", "as_module", "compare_variants", "flatten_outputs",
            "make_variant"]
@@ -211,7 +211,7 @@ def compare_variants(
 
     Every runner is prepared first (a ``torch.compile`` variant compiles on its first
     call, reported as ``prepare_s``); then the CPU variants are timed in interleaved rounds
-    (:func:`perceptlab.profiling.interleaved_latency`), so a change of the machine's load
+    (:func:`perceptlab.profiling.timing.interleaved_latency`), so a change of the machine's load
     does not favour whichever ran last; a CUDA variant is timed on its own.
     ``evaluate(runner) -> {metric: value}`` scores a runner on the task's test split (the
     notebook supplies it); the change is ``variant - eager``. ``skip`` maps a variant to

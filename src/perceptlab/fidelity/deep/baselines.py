@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from perceptlab.fidelity.classes import EqualFrequencyBins
-from perceptlab.fidelity.deep_dataset import DeepDataset
-from perceptlab.fidelity.deep_eval import regression_scores
-from perceptlab.fidelity.flow import InputNormalizer
-from perceptlab.fidelity.recurrent import (
+from perceptlab.fidelity.deep.classes import EqualFrequencyBins
+from perceptlab.fidelity.deep.dataset import DeepDataset
+from perceptlab.fidelity.deep.evaluation import regression_scores
+from perceptlab.fidelity.deep.flow import InputNormalizer
+from perceptlab.fidelity.deep.recurrent import (
     ConvLSTMClassifier,
     ImuFlowLSTM,
     SqueezeNetLSTM,
@@ -28,7 +28,7 @@ from perceptlab.fidelity.recurrent import (
     predict_frames,
     training_windows,
 )
-from perceptlab.fidelity.squeezenet import OdometryErrorSqueezeNet
+from perceptlab.fidelity.deep.squeezenet import OdometryErrorSqueezeNet
 from perceptlab.metrics import accuracy, within_k_accuracy
 
 __all__ = ["BaselineResult", "sequence_tensors", "run_rnn_imu", "run_cnn_lstm",

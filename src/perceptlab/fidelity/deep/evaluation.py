@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perceptlab.fidelity.classes import EqualFrequencyBins, expected_rate
+from perceptlab.fidelity.deep.classes import EqualFrequencyBins, expected_rate
 from perceptlab.metrics import (
     accuracy,
     correlation_eq4,
@@ -168,7 +168,7 @@ def plot_flow_examples(pairs, titles):
     flow as the HSV picture, and the two 64x48 inputs (downsampled, centre-cropped)."""
     import matplotlib.pyplot as plt
 
-    from perceptlab.fidelity.flow import farneback_flow, flow_to_hsv, reduce_to_input
+    from perceptlab.fidelity.deep.flow import farneback_flow, flow_to_hsv, reduce_to_input
 
     fig, axes = plt.subplots(len(pairs), 4, figsize=(12, 2.6 * len(pairs)), squeeze=False)
     for row, ((prev, cur), title) in enumerate(zip(pairs, titles)):

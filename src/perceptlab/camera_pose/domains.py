@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .experiment import DOMAINS, pose_targets
-from .formats import read_cambridge
+from perceptlab.camera_pose.experiment import DOMAINS, pose_targets
+from perceptlab.camera_pose.formats import read_cambridge
 
 
 def load_domains(data_dir, indoor_scene: str = "Dome", outdoor_scene: str = "Map") -> dict:
@@ -47,7 +47,7 @@ def pooled(domains: dict, feats: dict, split: str, index: dict, scenes: dict):
 
 def subset(split, idx):
     """A CambridgeSplit holding only rows ``idx`` (in that order)."""
-    from .formats import CambridgeSplit
+    from perceptlab.camera_pose.formats import CambridgeSplit
 
     idx = np.asarray(idx, int)
     return CambridgeSplit(split.root, split.split, [split.images[i] for i in idx],

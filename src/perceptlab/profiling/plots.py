@@ -13,9 +13,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-import matplotlib
-
-matplotlib.use("Agg")  # headless: notebooks save PNGs through run.figure
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 

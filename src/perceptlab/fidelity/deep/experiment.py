@@ -18,12 +18,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from perceptlab.fidelity.classes import EqualFrequencyBins
-from perceptlab.fidelity.deep_data import manoeuvre_labels
-from perceptlab.fidelity.deep_dataset import DeepDataset
-from perceptlab.fidelity.deep_eval import classifier_scores
-from perceptlab.fidelity.flow import REDUCTIONS, SOURCES, InputNormalizer
-from perceptlab.fidelity.squeezenet import (
+from perceptlab.fidelity.deep.batches import manoeuvre_labels
+from perceptlab.fidelity.deep.classes import EqualFrequencyBins
+from perceptlab.fidelity.deep.dataset import DeepDataset
+from perceptlab.fidelity.deep.evaluation import classifier_scores
+from perceptlab.fidelity.deep.flow import REDUCTIONS, SOURCES, InputNormalizer
+from perceptlab.fidelity.deep.squeezenet import (
     OdometryErrorSqueezeNet,
     TrainConfig,
     predict_logits,

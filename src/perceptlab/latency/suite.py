@@ -4,7 +4,7 @@ The caller (the notebook) imports the paper packages and passes models, inputs a
 per-frame callables in; this module only times and summarises, so it depends on no
 paper package.
 
-- :func:`time_models`: one :func:`perceptlab.profiling.profile_model` row per model and
+- :func:`time_models`: one :func:`perceptlab.profiling.timing.profile_model` row per model and
   thread count (and CUDA), each beside the ceiling measured for that setting.
 - :func:`backbone_summary`: rows -> the ``person_nets`` entry of metrics.json (paper 000
   Fig. 5: batch of 20 on one thread and on all threads).
@@ -21,8 +21,13 @@ from collections.abc import Callable, Iterable, Mapping
 
 from torch import nn
 
-from . import profiling as _pf
-from .profiling import count_parameters, interleaved_latency, measure_latency, profile_model
+from perceptlab.profiling import timing as _pf
+from perceptlab.profiling.timing import (
+    count_parameters,
+    interleaved_latency,
+    measure_latency,
+    profile_model,
+)
 
 __all__ = ["ROW_COLUMNS", "backbone_summary", "fps_sweep", "multi_vs_single", "rows_markdown",
            "time_models", "try_import"]

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import torch
 
-from .nicr import PatchRecord
+from perceptlab.person.formats import PatchRecord
 
 DEPTH_SCALE = 18000.0  # mm; the reference implementation's divisor
 

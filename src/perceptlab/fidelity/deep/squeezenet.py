@@ -21,7 +21,7 @@ import torch
 import torchvision
 from torch import nn
 
-from perceptlab.fidelity.deep_data import TensorBatches, augment_flow
+from perceptlab.fidelity.deep.batches import TensorBatches, augment_flow
 from perceptlab.train import FitResult, fit
 
 __all__ = ["OdometryErrorSqueezeNet", "TrainConfig", "train_classifier", "predict_logits"]
@@ -70,7 +70,7 @@ class TrainConfig:
     batch_size      paper: 1024
     lr, lr_decay, decay_every   Adam 0.0002 x 0.98 every 300 iterations
     weight_decay    L2 penalty (Adam's), 0 in the paper
-    augment         flow augmentation (:func:`perceptlab.fidelity.deep_data.augment_flow`)
+    augment         flow augmentation (:func:`perceptlab.fidelity.deep.batches.augment_flow`)
     is_flow         inputs are flows (sign flips on mirroring) rather than image pairs
     train_eval_max  training samples scored at each evaluation (a fixed random subset)
     """

@@ -28,7 +28,7 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer, StandardScaler
 from sklearn.svm import SVR
 
-from ..metrics import correlation_eq4, pearson_r, relative_rmse, rmse
+from perceptlab.metrics import correlation_eq4, pearson_r, relative_rmse, rmse
 
 REGRESSORS = ("linear", "quadratic", "stepwise_linear", "svm_linear", "svm_gaussian", "gpr")
 
