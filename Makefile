@@ -9,7 +9,7 @@ PROFILE ?= full
 NB      ?=
 DATA    ?=
 
-.PHONY: test replicate lab bench stubs clean distclean venv
+.PHONY: test unit lint replicate lab bench stubs weights clean distclean venv
 
 venv: $(STAMP)
 
@@ -21,9 +21,16 @@ $(STAMP): environment.txt pyproject.toml
 	$(BIN)/python -m ipykernel install --sys-prefix --name perceptlab --display-name "perceptlab (.venv)"
 	touch $@
 
-test: $(STAMP)
-	$(BIN)/ruff check src tests
+test: lint
 	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests
+	$(BIN)/ruff format --check src tests
+
+# the quick loop: unit tests only, no notebooks (about 1.5 min on 2 cores)
+unit: $(STAMP)
+	$(BIN)/python -m pytest -m "not notebook"
 
 replicate: $(STAMP)
 	$(BIN)/python -m perceptlab.replicate --profile "$(PROFILE)" --nb "$(NB)" --data "$(DATA)"

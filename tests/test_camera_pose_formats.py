@@ -50,16 +50,24 @@ def test_cambridge_round_trip_and_canonical_sign(tmp_path):
     np.testing.assert_allclose(s.wpqr, [[0.5] * 4, [1, 0, 0, 0], [0, 0, 0, 1]], atol=1e-6)
 
 
-@pytest.mark.parametrize("rows,header,line,words", [
-    (["seq1/a.png 1 2 3 1 0 0 0"], HEADER.replace("V1", "V2"), 1, "bad header"),
-    (["seq1/a.png 1 2 3 1 0 0 0"], HEADER.replace("[X Y Z W P Q R]", "[X Y Z]"), 2, "bad header"),
-    (["seq1/a.png 1 2 3 1 0 0 0"], HEADER.replace("\n\n", "\nfoo\n"), 3, "bad header"),
-    (["seq1/a.png 1 2 3 1 0 0 0", "seq1/b.png 1 2 3 1 0 0"], HEADER, 5, "8 columns"),
-    (["seq1/a.png 1 2 3 1 0 0 0", "seq1/b.png 1 two 3 1 0 0 0"], HEADER, 5, "non-numeric"),
-    (["seq1/a.png 1 2 3 1 0 0 0", "seq1/b.png 1 2 3 nan 0 0 0"], HEADER, 5, "non-finite"),
-    (["seq1/a.png 1 2 3 0 0 0 0"], HEADER, 4, "zero quaternion"),
-    (["seq1/a.png 1 2 3 1 0 0 0", "seq1/missing.png 1 2 3 1 0 0 0"], HEADER, 5, "not found"),
-])
+@pytest.mark.parametrize(
+    "rows,header,line,words",
+    [
+        (["seq1/a.png 1 2 3 1 0 0 0"], HEADER.replace("V1", "V2"), 1, "bad header"),
+        (
+            ["seq1/a.png 1 2 3 1 0 0 0"],
+            HEADER.replace("[X Y Z W P Q R]", "[X Y Z]"),
+            2,
+            "bad header",
+        ),
+        (["seq1/a.png 1 2 3 1 0 0 0"], HEADER.replace("\n\n", "\nfoo\n"), 3, "bad header"),
+        (["seq1/a.png 1 2 3 1 0 0 0", "seq1/b.png 1 2 3 1 0 0"], HEADER, 5, "8 columns"),
+        (["seq1/a.png 1 2 3 1 0 0 0", "seq1/b.png 1 two 3 1 0 0 0"], HEADER, 5, "non-numeric"),
+        (["seq1/a.png 1 2 3 1 0 0 0", "seq1/b.png 1 2 3 nan 0 0 0"], HEADER, 5, "non-finite"),
+        (["seq1/a.png 1 2 3 0 0 0 0"], HEADER, 4, "zero quaternion"),
+        (["seq1/a.png 1 2 3 1 0 0 0", "seq1/missing.png 1 2 3 1 0 0 0"], HEADER, 5, "not found"),
+    ],
+)
 def test_cambridge_bad_input_names_file_and_line(tmp_path, rows, header, line, words):
     path = _scene(tmp_path, rows, header)
     with pytest.raises(FormatError) as exc:
@@ -106,8 +114,11 @@ def test_panoptic_missing_field_names_file_and_line(tmp_path, field):
     data = json.loads(path.read_text())
     del data["cameras"][1][field]
     path.write_text(json.dumps(data, indent=1))
-    expected_line = next(i for i, ln in enumerate(path.read_text().splitlines(), 1)
-                         if '"01_02"' in ln) if field != "name" else None
+    expected_line = (
+        next(i for i, ln in enumerate(path.read_text().splitlines(), 1) if '"01_02"' in ln)
+        if field != "name"
+        else None
+    )
     with pytest.raises(FormatError) as exc:
         read_panoptic_calibration(path)
     msg = str(exc.value)
@@ -132,8 +143,12 @@ def test_committed_stubs_load_and_agree_with_their_calibration():
     dome = {s: read_cambridge(STUBS / "Dome" / f"dataset_{s}.txt") for s in ("train", "test")}
     mp = {s: read_cambridge(STUBS / "Map" / f"dataset_{s}.txt") for s in ("train", "test")}
     assert len(dome["train"]) == 24 and len(mp["test"]) == 8
-    assert set(mp["train"].locations()) == {"nadir_square", "stadthaus", "rathaus",
-                                            "obelisk_square"}
+    assert set(mp["train"].locations()) == {
+        "nadir_square",
+        "stadthaus",
+        "rathaus",
+        "obelisk_square",
+    }
     poses = panoptic_poses(read_panoptic_calibration(STUBS / "Dome" / "calibration_dome.json"))
     for img, c in zip(dome["test"].images, dome["test"].xyz):
         np.testing.assert_allclose(c, poses[Path(img).parent.name][0], atol=1e-5)

@@ -93,6 +93,7 @@ class _CountingNet(torch.nn.Module):
 
 def test_feature_cache_is_keyed_by_images_and_weights(tmp_path, monkeypatch):
     import cv2
+
     monkeypatch.setattr(fx, "VGG19FC7", _CountingNet)
     _CountingNet.built = 0
     rng = np.random.default_rng(0)
@@ -129,8 +130,9 @@ def test_network_shapes_and_method_arrangements():
     x = torch.randn(5, 64)
     for fs in ((2, 2), (1, 2)):
         for n_dense in (2, 4):
-            m = CombinedDomainModel((8, 8), filter_size=fs, n_dense=n_dense,
-                                    activation="tanh+linear")
+            m = CombinedDomainModel(
+                (8, 8), filter_size=fs, n_dense=n_dense, activation="tanh+linear"
+            )
             assert m(x).shape == (5, 7)
     a = DomainSpecificAgent((8, 8))
     out, hid = a(x, return_hidden=True)
@@ -205,13 +207,16 @@ def test_pipeline_same_seed_same_metrics_and_learns():
     rng = np.random.default_rng(0)
     F_tr, y_tr, d_tr = _toy(48, rng)
     F_te, y_te, d_te = _toy(16, rng)
-    kw = dict(n_components=16,
-              combined_sweep=[{"rot_filters": (16, 16, 16, 16), "trans_filters": (16, 16, 16, 16),
-                               "n_dense": 2}],
-              agent_sweep=[{"activation": "tanh+linear", "n_dense": 2,
-                            "filters": (16, 16, 16, 16)}],
-              relation_cfg={"filters": (16, 16), "hidden": (32,)},
-              train_cfg={"epochs": 4, "batch_size": 16, "optimizer": "adam"}, seed=5)
+    kw = dict(
+        n_components=16,
+        combined_sweep=[
+            {"rot_filters": (16, 16, 16, 16), "trans_filters": (16, 16, 16, 16), "n_dense": 2}
+        ],
+        agent_sweep=[{"activation": "tanh+linear", "n_dense": 2, "filters": (16, 16, 16, 16)}],
+        relation_cfg={"filters": (16, 16), "hidden": (32,)},
+        train_cfg={"epochs": 4, "batch_size": 16, "optimizer": "adam"},
+        seed=5,
+    )
     r1 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, **kw)
     r2 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, **kw)
     r3 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, stacking="holdout", **kw)
@@ -240,37 +245,63 @@ def test_combined_model_learns_a_linear_pose_map(optimizer):
     y = ((y - y.mean(0)) / y.std(0)).astype(np.float32)
     torch.manual_seed(0)
     m = CombinedDomainModel((4, 4), (16, 16, 16, 16), (16, 16, 16, 16), n_dense=2)
-    r = train_regressor(m, X[:200], y[:200], X[200:], y[200:], epochs=25, batch_size=32,
-                        optimizer=optimizer, progress=False)
+    r = train_regressor(
+        m,
+        X[:200],
+        y[:200],
+        X[200:],
+        y[200:],
+        epochs=25,
+        batch_size=32,
+        optimizer=optimizer,
+        progress=False,
+    )
     assert r.history[0]["val_rmse"] > 0.9
     assert r.history[r.best_epoch]["val_rmse"] < 0.8
 
 
 def _fake(single, a, b, mean=1.0):
-    return {"single": {"score": {"rmse": single}}, "ensemble_a": {"score": {"rmse": a}},
-            "ensemble_b": {"score": {"rmse": b}}, "baselines": {"mean": mean}}
+    return {
+        "single": {"score": {"rmse": single}},
+        "ensemble_a": {"score": {"rmse": a}},
+        "ensemble_b": {"score": {"rmse": b}},
+        "baselines": {"mean": mean},
+    }
 
 
 def test_claims_follow_the_numbers():
     from perceptlab.camera_pose.paper import check_claims
-    paper_like = {"set1": _fake(0.474, 0.495, 0.131), "set2": _fake(0.548, 0.391, 0.137),
-                  "set3": _fake(0.495, 0.686, 0.112)}
+
+    paper_like = {
+        "set1": _fake(0.474, 0.495, 0.131),
+        "set2": _fake(0.548, 0.391, 0.137),
+        "set3": _fake(0.495, 0.686, 0.112),
+    }
     assert [c["reproduced"] for c in check_claims(paper_like)] == [True, True, True]
     # Method B no better than the mean predictor: stable, but not "keeping its accuracy"
     flat = {s: _fake(0.5, 0.9, 0.99, mean=0.98) for s in ("set1", "set2", "set3")}
     assert [c["reproduced"] for c in check_claims(flat)] == [False, False, False]
-    drift = {"set1": _fake(0.5, 0.4, 0.1), "set2": _fake(0.5, 0.4, 0.2),
-             "set3": _fake(0.5, 0.4, 0.1)}
+    drift = {
+        "set1": _fake(0.5, 0.4, 0.1),
+        "set2": _fake(0.5, 0.4, 0.2),
+        "set3": _fake(0.5, 0.4, 0.1),
+    }
     assert [c["reproduced"] for c in check_claims(drift)] == [True, True, False]
 
 
 def test_table1_rows_name_sweep_variants_apart():
     from perceptlab.camera_pose.paper import table1_rows
-    base = {"rot_filters": (32, 32, 16, 16), "trans_filters": (32, 16, 32, 16),
-            "activation": "tanh+relu+linear", "n_dense": 4}
-    entries = [{"config": c, "name": "tanh+relu+linear/4", "val_rmse": 0.5,
-                "score": {"rmse": r}} for c, r in ((base, 0.61), ({**base, "filter_size": (1, 2)},
-                                                               0.72))]
+
+    base = {
+        "rot_filters": (32, 32, 16, 16),
+        "trans_filters": (32, 16, 32, 16),
+        "activation": "tanh+relu+linear",
+        "n_dense": 4,
+    }
+    entries = [
+        {"config": c, "name": "tanh+relu+linear/4", "val_rmse": 0.5, "score": {"rmse": r}}
+        for c, r in ((base, 0.61), ({**base, "filter_size": (1, 2)}, 0.72))
+    ]
     rows = table1_rows({"set1": {"combined": entries}})
     assert len({r["quantity"] for r in rows}) == 2 and [r["ours"] for r in rows] == [0.61, 0.72]
     assert all(r["paper"] == 0.474 for r in rows) and "size 1x2" in rows[1]["quantity"]

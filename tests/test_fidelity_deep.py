@@ -49,8 +49,9 @@ def test_equal_frequency_bins_bad_k_and_ties():
     with pytest.raises(ValueError, match="class indices"):
         bins.inverse_transform([4])
     p = np.eye(4)[[0, 3]]
-    np.testing.assert_allclose(expected_rate(p, bins.representatives_),
-                               bins.representatives_[[0, 3]])
+    np.testing.assert_allclose(
+        expected_rate(p, bins.representatives_), bins.representatives_[[0, 3]]
+    )
 
 
 def test_squeezenet_matches_torchvision_but_two_channels_and_free_logits():
@@ -86,8 +87,14 @@ def test_train_classifier_learns_and_logs_history():
     cfg = TrainConfig(iterations=60, eval_every=30, batch_size=32, lr=2e-3)
     res = train_classifier(m, x, c, x[:48], c[:48], config=cfg, progress=False)
     assert [h["iteration"] for h in res.history] == [30, 60]
-    assert {"train_loss", "batch_accuracy", "train_accuracy", "val_accuracy", "val_loss",
-            "lr"} <= set(res.history[-1])
+    assert {
+        "train_loss",
+        "batch_accuracy",
+        "train_accuracy",
+        "val_accuracy",
+        "val_loss",
+        "lr",
+    } <= set(res.history[-1])
     assert res.history[-1]["train_accuracy"] > 0.8
     assert (predict_logits(m, x).argmax(1) == c).mean() > 0.8
 
@@ -95,8 +102,9 @@ def test_train_classifier_learns_and_logs_history():
 def test_lr_schedule_decays_every_decay_every_iterations():
     x, c = _toy(n=16)
     torch.manual_seed(0)
-    cfg = TrainConfig(iterations=6, eval_every=2, batch_size=8, lr=1e-3, lr_decay=0.5,
-                      decay_every=2)
+    cfg = TrainConfig(
+        iterations=6, eval_every=2, batch_size=8, lr=1e-3, lr_decay=0.5, decay_every=2
+    )
     res = train_classifier(OdometryErrorSqueezeNet(3), x, c, x, c, config=cfg, progress=False)
     np.testing.assert_allclose([h["lr"] for h in res.history], [1e-3, 5e-4, 2.5e-4])
 
@@ -105,10 +113,26 @@ def _run(ckpt, iterations, cfg_kw, seed=0, groups=None):
     x, c = _toy(n=48)
     torch.manual_seed(seed)
     m = OdometryErrorSqueezeNet(3, dropout=0.2)
-    cfg = TrainConfig(iterations=iterations, eval_every=2, batch_size=16, augment=True,
-                      weight_decay=1e-4, **cfg_kw)
-    return train_classifier(m, x, c, x[:16], c[:16], config=cfg, checkpoint_dir=ckpt,
-                            seed=seed, progress=False, groups=groups)
+    cfg = TrainConfig(
+        iterations=iterations,
+        eval_every=2,
+        batch_size=16,
+        augment=True,
+        weight_decay=1e-4,
+        **cfg_kw,
+    )
+    return train_classifier(
+        m,
+        x,
+        c,
+        x[:16],
+        c[:16],
+        config=cfg,
+        checkpoint_dir=ckpt,
+        seed=seed,
+        progress=False,
+        groups=groups,
+    )
 
 
 def test_interrupted_training_resumes_to_the_same_weights(tmp_path):
@@ -153,8 +177,8 @@ def test_manoeuvre_labels_find_turns_and_accelerations():
     gyro, acc = np.zeros((n, 3)), np.tile([0.0, 0.0, 9.81], (n, 1))
     gyro[:, 2] = np.linspace(0, 0.01, n)
     acc[:, 0] = np.linspace(0, 0.01, n)
-    gyro[10:20, 2] = 1.0   # a turn
-    acc[40:50, 0] = 2.0    # a push forward
+    gyro[10:20, 2] = 1.0  # a turn
+    acc[40:50, 0] = 2.0  # a push forward
     lab = manoeuvre_labels(gyro, acc, quantile=0.85)
     assert np.all(lab[10:20] == 1) and np.all(lab[40:50] == 2)
     assert np.mean(lab == 0) > 0.6

@@ -168,16 +168,17 @@ def test_classifier_inputs_options_and_bad_choice(stub_ds):
 def test_run_squeezenet_same_seed_same_metrics_and_resume(stub_ds, tmp_path):
     sp = split_by_sequence(stub_ds.seq)
     cfg = lambda: TrainConfig(iterations=4, eval_every=2, batch_size=8)  # noqa: E731
-    a = run_squeezenet(stub_ds, sp, n_bins=4, config=cfg(), progress=False,
-                       checkpoint_root=tmp_path)
+    a = run_squeezenet(
+        stub_ds, sp, n_bins=4, config=cfg(), progress=False, checkpoint_root=tmp_path
+    )
     b = run_squeezenet(stub_ds, sp, n_bins=4, config=cfg(), progress=False)
     assert a.scores == b.scores and a.resumed_from is None
     # a finished run found in the checkpoint folder is resumed, not retrained
-    again = run_squeezenet(stub_ds, sp, n_bins=4, config=cfg(), progress=False,
-                           checkpoint_root=tmp_path)
+    again = run_squeezenet(
+        stub_ds, sp, n_bins=4, config=cfg(), progress=False, checkpoint_root=tmp_path
+    )
     assert again.resumed_from == 1 and again.scores == a.scores
-    m = run_squeezenet(stub_ds, sp, n_bins=4, config=cfg(), progress=False,
-                       batching="manoeuvre")
+    m = run_squeezenet(stub_ds, sp, n_bins=4, config=cfg(), progress=False, batching="manoeuvre")
     assert m.scores["val"]["chance_accuracy"] == 0.25
     with pytest.raises(ValueError, match="'n_bins'"):
         run_squeezenet(stub_ds, sp, n_bins=200, config=cfg(), progress=False)

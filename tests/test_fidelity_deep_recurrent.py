@@ -22,8 +22,11 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 def _inputs(n=40, seed=0):
     g = torch.Generator().manual_seed(seed)
-    return {"imu": torch.randn(n, 9, generator=g), "flow_norm": torch.rand(n, generator=g),
-            "flow": torch.randn(n, 2, 48, 64, generator=g)}
+    return {
+        "imu": torch.randn(n, 9, generator=g),
+        "flow_norm": torch.rand(n, generator=g),
+        "flow": torch.randn(n, 2, 48, 64, generator=g),
+    }
 
 
 def test_models_output_one_value_or_k_scores_per_timestep():
@@ -104,8 +107,19 @@ def test_fit_sequence_model_learns_the_flow_norm():
         _, out = predict_frames(model, inp, cw)
         return {"val_rmse": float(np.sqrt(np.mean((out - target.numpy()) ** 2)))}
 
-    res = fit_sequence_model(m, inp, tw, target=target, loss="rmse", lr=1e-2, iterations=120,
-                             eval_every=60, batch_size=16, evaluate=rmse, progress=False)
+    res = fit_sequence_model(
+        m,
+        inp,
+        tw,
+        target=target,
+        loss="rmse",
+        lr=1e-2,
+        iterations=120,
+        eval_every=60,
+        batch_size=16,
+        evaluate=rmse,
+        progress=False,
+    )
     assert res.history[-1]["val_rmse"] < 0.3 * float(target.std())
     with pytest.raises(ValueError, match="'loss'"):
         fit_sequence_model(m, inp, tw, target=target, loss="mse")
@@ -132,9 +146,20 @@ def test_fit_sequence_model_resumes_after_an_interruption(tmp_path):
 
         torch.manual_seed(0)
         m = ImuFlowLSTM(hidden=8, num_layers=1)
-        return fit_sequence_model(m, inp, tw, target=target, loss="rmse", lr=1e-2,
-                                  iterations=6, eval_every=2, batch_size=4, evaluate=evaluate,
-                                  checkpoint_dir=ckpt, progress=False)
+        return fit_sequence_model(
+            m,
+            inp,
+            tw,
+            target=target,
+            loss="rmse",
+            lr=1e-2,
+            iterations=6,
+            eval_every=2,
+            batch_size=4,
+            evaluate=evaluate,
+            checkpoint_dir=ckpt,
+            progress=False,
+        )
 
     full = run(None)
     calls.clear()
@@ -156,6 +181,16 @@ def test_conv_lstm_trains_with_cross_entropy():
     tw = training_windows(np.arange(30), np.zeros(30, int), T=10, stride=5)
     torch.manual_seed(0)
     m = ConvLSTMClassifier(n_bins=5, hidden=16, num_layers=3)
-    res = fit_sequence_model(m, inp, tw, target=classes, loss="ce", lr=1e-3, iterations=4,
-                             eval_every=2, batch_size=2, progress=False)
+    res = fit_sequence_model(
+        m,
+        inp,
+        tw,
+        target=classes,
+        loss="ce",
+        lr=1e-3,
+        iterations=4,
+        eval_every=2,
+        batch_size=2,
+        progress=False,
+    )
     assert len(res.history) == 2 and np.isfinite(res.history[-1]["train_loss"])

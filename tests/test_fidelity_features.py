@@ -23,7 +23,7 @@ def _texture(seed=0, shape=(120, 160)):
     for _ in range(25):
         x, y = rng.integers(0, shape[1] - 20), rng.integers(0, shape[0] - 20)
         w, h = rng.integers(6, 30, 2)
-        img[y:y + h, x:x + w] = rng.integers(0, 256)
+        img[y : y + h, x : x + w] = rng.integers(0, 256)
     return img
 
 
@@ -40,12 +40,17 @@ def _lbp_reference(img):
         fy, fx = dy - y0, dx - x0
 
         def s(oy, ox):
-            return g[1 + oy:H - 1 + oy, 1 + ox:W - 1 + ox]
+            return g[1 + oy : H - 1 + oy, 1 + ox : W - 1 + ox]
+
         if abs(fy) < 1e-9 and abs(fx) < 1e-9:
             v = s(y0, x0)
         else:
-            v = ((1 - fy) * (1 - fx) * s(y0, x0) + (1 - fy) * fx * s(y0, x0 + 1)
-                 + fy * (1 - fx) * s(y0 + 1, x0) + fy * fx * s(y0 + 1, x0 + 1))
+            v = (
+                (1 - fy) * (1 - fx) * s(y0, x0)
+                + (1 - fy) * fx * s(y0, x0 + 1)
+                + fy * (1 - fx) * s(y0 + 1, x0)
+                + fy * fx * s(y0 + 1, x0 + 1)
+            )
         bits.append(v - c >= -1e-9)
     bits = np.stack(bits, -1).astype(int)
     trans = np.sum(bits != np.roll(bits, 1, axis=-1), axis=-1)
@@ -55,7 +60,7 @@ def _lbp_reference(img):
         key = cd if tr <= 2 else -1
         hist[key] = hist.get(key, 0) + 1
     h = np.zeros(59)
-    h[:len(hist)] = sorted(hist.values(), reverse=True)
+    h[: len(hist)] = sorted(hist.values(), reverse=True)
     return h / np.linalg.norm(h)
 
 

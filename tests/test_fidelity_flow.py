@@ -31,8 +31,14 @@ def test_farneback_recovers_a_known_translation():
 
 def test_farneback_defaults_are_matlabs_and_unknown_parameters_fail():
     d = F.FARNEBACK_MATLAB_DEFAULTS
-    assert (d["pyr_scale"], d["levels"], d["winsize"], d["iterations"], d["poly_n"],
-            d["poly_sigma"]) == (0.5, 3, 15, 3, 5, 1.5)
+    assert (
+        d["pyr_scale"],
+        d["levels"],
+        d["winsize"],
+        d["iterations"],
+        d["poly_n"],
+        d["poly_sigma"],
+    ) == (0.5, 3, 15, 3, 5, 1.5)
     assert d["flags"] == cv2.OPTFLOW_FARNEBACK_GAUSSIAN
     a = _texture()
     with pytest.raises(ValueError, match="windowsize"):
@@ -46,9 +52,9 @@ def test_farneback_defaults_are_matlabs_and_unknown_parameters_fail():
 
 def test_flow_to_hsv_colours_encode_direction_and_speed():
     flow = np.zeros((4, 4, 2), np.float32)
-    flow[0, 0] = (2, 0)      # right -> hue 0 (red)
-    flow[1, 1] = (-2, 0)     # left -> hue 180 deg (cyan)
-    flow[2, 2] = (1, 0)      # right, half speed -> half brightness
+    flow[0, 0] = (2, 0)  # right -> hue 0 (red)
+    flow[1, 1] = (-2, 0)  # left -> hue 180 deg (cyan)
+    flow[2, 2] = (1, 0)  # right, half speed -> half brightness
     pic = F.flow_to_hsv(flow)
     assert pic.shape == (4, 4, 3) and pic.dtype == np.uint8
     assert tuple(pic[0, 0]) == (255, 0, 0)

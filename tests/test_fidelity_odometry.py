@@ -92,8 +92,10 @@ def test_hold_fallback_and_bad_arguments(room):
 def test_same_input_same_estimate(room):
     prims, cam = room
     frames = _frames(prims, cam, _path(n=4))
-    runs = [RGBDOdometry(cam.K).run([(i / 30, g, d) for i, (g, d) in enumerate(frames)])[0]
-            for _ in range(2)]
+    runs = [
+        RGBDOdometry(cam.K).run([(i / 30, g, d) for i, (g, d) in enumerate(frames)])[0]
+        for _ in range(2)
+    ]
     assert np.array_equal(runs[0].xyz, runs[1].xyz) and np.array_equal(runs[0].q, runs[1].q)
 
 
@@ -101,7 +103,7 @@ def test_gyro_fallback_integrates_the_rotation(room):
     from perceptlab.geometry import so3_exp
 
     prims, cam = room
-    (g, d), = _frames(prims, cam, _path(n=1))
+    ((g, d),) = _frames(prims, cam, _path(n=1))
     vo = RGBDOdometry(cam.K, fallback="gyro")
     vo.track(g, d, 0.0)
     blank = np.full_like(g, 235)

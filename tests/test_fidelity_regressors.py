@@ -43,7 +43,8 @@ def test_quadratic_captures_squares_and_linear_matches_sklearn():
     lin = make_regressor("linear").fit(X[tr], y[tr])
     quad = make_regressor("quadratic").fit(X[tr], y[tr])
     assert np.sqrt(np.mean((quad.predict(X[te]) - y[te]) ** 2)) < 0.5 * np.sqrt(
-        np.mean((lin.predict(X[te]) - y[te]) ** 2))
+        np.mean((lin.predict(X[te]) - y[te]) ** 2)
+    )
     ref = LinearRegression().fit(X[tr], y[tr])
     assert np.allclose(lin.predict(X[te]), ref.predict(X[te]))
 

@@ -46,13 +46,16 @@ def test_disk_order_is_xyzw(tmp_path):
     assert np.allclose(tr.poses()[0][:3, :3] @ [1, 0, 0], [0, 1, 0], atol=1e-6)
 
 
-@pytest.mark.parametrize("bad, line, words", [
-    ("1.0 0 0 0 0 0 0", 3, "7 columns"),
-    ("1.0 0 0 x 0 0 0 1", 3, "non-numeric"),
-    ("1.0 0 0 nan 0 0 0 1", 3, "NaN"),
-    ("0.5 0 0 0 0 0 0 1", 3, "does not increase"),
-    ("1.0 0 0 0 0 0 0 0", 3, "zero-norm quaternion"),
-])
+@pytest.mark.parametrize(
+    "bad, line, words",
+    [
+        ("1.0 0 0 0 0 0 0", 3, "7 columns"),
+        ("1.0 0 0 x 0 0 0 1", 3, "non-numeric"),
+        ("1.0 0 0 nan 0 0 0 1", 3, "NaN"),
+        ("0.5 0 0 0 0 0 0 1", 3, "does not increase"),
+        ("1.0 0 0 0 0 0 0 0", 3, "zero-norm quaternion"),
+    ],
+)
 def test_trajectory_bad_lines_name_file_and_line(tmp_path, bad, line, words):
     p = _write(tmp_path / "traj.txt", ["# header", "0.9 0 0 0 0 0 0 1", bad])
     with pytest.raises(TumFormatError) as e:
@@ -137,8 +140,10 @@ def test_real_layout_without_twin_files_runs_odometry(tmp_path):
     shutil.copytree(STUB, seq_dir)
     for name in ("estimate.txt", "imu.txt", "intrinsics.json", "blank.txt"):
         (seq_dir / name).unlink()
-    _write(seq_dir / "accelerometer.txt", ["# accelerometer", "# timestamp ax ay az",
-                                          "1000.0 0.1 -9.8 0.2", "1000.5 0.1 -9.7 0.2"])
+    _write(
+        seq_dir / "accelerometer.txt",
+        ["# accelerometer", "# timestamp ax ay az", "1000.0 0.1 -9.8 0.2", "1000.5 0.1 -9.7 0.2"],
+    )
     seq = load_sequence(seq_dir)
     assert seq.estimate is None and seq.imu.values.shape == (2, 3)
     w = seq.intrinsics.width

@@ -48,8 +48,16 @@ def test_flight_stays_in_the_room_and_is_smooth(flight):
 
 def test_imu_physics(flight):
     fl, _ = flight
-    clean = imu_measurements(fl, np.random.default_rng(0), accel_noise=0, gyro_noise=0,
-                             accel_bias=0, gyro_bias=0, bias_walk=0, gravity_noise=0)
+    clean = imu_measurements(
+        fl,
+        np.random.default_rng(0),
+        accel_noise=0,
+        gyro_noise=0,
+        accel_bias=0,
+        gyro_bias=0,
+        bias_walk=0,
+        gravity_noise=0,
+    )
     f, w, g = clean[:, :3], clean[:, 3:6], clean[:, 6:9]
     hover = np.linalg.norm(fl.a, axis=1) < 1e-3
     assert hover.sum() > 100
@@ -60,6 +68,7 @@ def test_imu_physics(flight):
     assert np.abs(f[:, :2]).max() < 0.05
     # integrating the gyroscope reproduces the attitude change over 1 s
     from perceptlab.geometry import rotation_angle_deg, so3_exp
+
     R = fl.R_wb[0]
     for k in range(120):
         R = R @ so3_exp(0.5 * (w[k] + w[k + 1]) / 120)

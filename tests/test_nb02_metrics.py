@@ -11,8 +11,16 @@ import pytest
 def test_nb02(notebook_metrics):
     rec = notebook_metrics("02_squeezenet_odometry_error")
     m = rec["metrics"]
-    for key in ("n_bins", "train_accuracy", "val_accuracy", "val_within_one_accuracy",
-                "chance_accuracy", "val_rmse_rel", "val_pearson", "val_correlation_eq4"):
+    for key in (
+        "n_bins",
+        "train_accuracy",
+        "val_accuracy",
+        "val_within_one_accuracy",
+        "chance_accuracy",
+        "val_rmse_rel",
+        "val_pearson",
+        "val_correlation_eq4",
+    ):
         assert key in m, key
     assert m["chance_accuracy"] == pytest.approx(1 / m["n_bins"])
     for key in ("train_accuracy", "val_accuracy", "val_within_one_accuracy"):

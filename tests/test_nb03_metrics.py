@@ -32,7 +32,8 @@ def test_nb03_metrics(notebook_metrics):
             assert phys["translation_rmse_m"] >= 0 and phys["rotation_rmse"] >= 0
         # the Map twin has four locations, the Dome one
         assert {"Dome", "nadir_square", "stadthaus", "rathaus", "obelisk_square"} <= set(
-            block["locations"])
+            block["locations"]
+        )
     assert x["set2"]["n_train"] == x["set1"]["n_train"] == 20
     claims = {c["claim"]: c for c in m["claims"]}
     assert len(claims) == 3 and all(isinstance(c["reproduced"], bool) for c in claims.values())

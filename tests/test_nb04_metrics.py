@@ -16,25 +16,30 @@ def test_nb04(notebook_metrics):
             assert set(KEYS) <= set(r), (part, backbone)
             assert 0 <= r["orientation_mae_deg"] <= 180
             assert 0 <= r["posture_bacc"] <= 1 and 0 <= r["person_f1"] <= 1
-    assert m["dual_task_grid"] and all({"orientation_mae_deg", "posture_bacc"} <= set(v)
-                                       for v in m["dual_task_grid"].values())
+    assert m["dual_task_grid"] and all(
+        {"orientation_mae_deg", "posture_bacc"} <= set(v) for v in m["dual_task_grid"].values()
+    )
     assert {"dwa", "uncertainty", "gradnorm"} <= set(m["weighting"])
     assert {"rank_sum", "best_person", "best_posture", "best_orientation"} <= set(
-        m["best_epoch_rule"])
+        m["best_epoch_rule"]
+    )
     assert 0 <= m["proposal_recall"] <= 1 and math.isfinite(m["proposal_recall"])
-    assert m["detection"] and all(0 <= v["miss_rate_at_1_fppf"] <= 1
-                                  for v in m["detection"].values())
+    assert m["detection"] and all(
+        0 <= v["miss_rate_at_1_fppf"] <= 1 for v in m["detection"].values()
+    )
     # the learning-rate grid: every Table I entry was chosen among its grid's points, and
     # the reported metric is that point's test metric
     lr = m["lr_search"]
     for backbone, tasks in lr["single_task"].items():
         for task, s in tasks.items():
             assert s["chosen"] in s["points"], (backbone, task)
-            metric = {"person": "person_f1", "posture": "posture_bacc",
-                      "orientation": "orientation_mae_deg"}[task]
+            metric = {
+                "person": "person_f1",
+                "posture": "posture_bacc",
+                "orientation": "orientation_mae_deg",
+            }[task]
             assert s["points"][s["chosen"]]["test"][metric] == m["single_task"][backbone][metric]
-    assert any(len(t["points"]) > 1 for tasks in lr["single_task"].values()
-               for t in tasks.values())
+    assert any(len(t["points"]) > 1 for tasks in lr["single_task"].values() for t in tasks.values())
     assert set(lr["dual_task"]["chosen"]) == set(m["dual_task_grid"])
     assert set(lr["triple_task"]) == set(m["triple_task_grid"]) and "@" in lr["weighting"]
     claims = {c["claim"] for c in rec["claims"]}

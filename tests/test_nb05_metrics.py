@@ -33,8 +33,15 @@ def test_person_nets_fig5_rows(record):
     nets = m["person_nets"]
     assert {"donet", "mobilenet_v2_0.25"} <= set(nets)
     for name, e in nets.items():
-        for k in ("batch20_ms_1thread", "batch20_ms_all_threads", "params", "gflops",
-                  "share_of_peak", "hz", "hz_1thread"):
+        for k in (
+            "batch20_ms_1thread",
+            "batch20_ms_all_threads",
+            "params",
+            "gflops",
+            "share_of_peak",
+            "hz",
+            "hz_1thread",
+        ):
             assert _pos(e[k]), (name, k, e[k])
         assert e["batch"] == m["settings"]["batch"]
         assert e["hz"] == pytest.approx(1000 / e["batch20_ms_all_threads"])
@@ -42,8 +49,18 @@ def test_person_nets_fig5_rows(record):
     rows = m["rows"]
     assert len(rows) == len(nets) * len(m["settings"]["threads"])
     for r in rows:
-        assert {"model", "batch", "threads", "device", "median_ms", "iqr_ms", "hz", "params",
-                "gflops", "share_of_peak"} <= set(r)
+        assert {
+            "model",
+            "batch",
+            "threads",
+            "device",
+            "median_ms",
+            "iqr_ms",
+            "hz",
+            "params",
+            "gflops",
+            "share_of_peak",
+        } <= set(r)
         assert r["iqr_ms"] >= 0 and _pos(r["median_ms"])
     # DONet is the smallest network of Fig. 5 (0.8 M parameters in the paper)
     assert nets["donet"]["params"] < nets["mobilenet_v2_0.25"]["params"] * 1.5
@@ -83,8 +100,13 @@ def test_optimisations_reported_or_failed_with_reason(record):
     assert {"person/donet", "stgcn"} <= set(opt)
     for model, per in opt.items():
         assert per["eager_fp32"]["speedup"] == pytest.approx(1.0)
-        assert {"channels_last", "torch_compile", "bf16_autocast", "int8_dynamic_linear",
-                "fp16_cuda"} <= set(per)
+        assert {
+            "channels_last",
+            "torch_compile",
+            "bf16_autocast",
+            "int8_dynamic_linear",
+            "fp16_cuda",
+        } <= set(per)
         for name, res in per.items():
             if "speedup" in res:
                 assert _pos(res["speedup"]) and res["max_abs_diff"] >= 0, (model, name)
@@ -103,8 +125,14 @@ def test_proposals_and_results_table(record):
     assert _pos(m["proposal_ms"])
     assert m["missing"] == {}, m["missing"]
     quantities = " ".join(row["quantity"] for row in record["table"])
-    for word in ("matmul ceiling", "Hz on CPU", "Table 4", "pedestrians", "speed-up",
-                 "region proposals"):
+    for word in (
+        "matmul ceiling",
+        "Hz on CPU",
+        "Table 4",
+        "pedestrians",
+        "speed-up",
+        "region proposals",
+    ):
         assert word in quantities
     fig5 = [c for c in record["claims"] if c["claim"].startswith("DONet and MobileNetV2 0.25")]
     # reduced inputs on tiny: the Fig. 5 claim is marked not testable, not decided

@@ -15,8 +15,12 @@ def record(notebook_metrics):
 def test_nb07_metric_keys_and_ranges(record):
     m = record["metrics"]
     ar = m["action_recognition"]
-    for key in ("train_accuracy", "val_accuracy", "per_pedestrian_val_accuracy",
-                "holistic_val_accuracy"):
+    for key in (
+        "train_accuracy",
+        "val_accuracy",
+        "per_pedestrian_val_accuracy",
+        "holistic_val_accuracy",
+    ):
         assert 0.0 <= ar[key] <= 1.0, key
     assert ar["model"] == "tiny" and ar["n_train"] > 0 and ar["n_val"] > 0
     assert 0.0 < m["head_pose_mae_deg"] < 90.0
@@ -33,8 +37,7 @@ def test_nb07_metric_keys_and_ranges(record):
 
 def test_nb07_table_and_claims(record):
     qty = {row["quantity"] for row in record["table"]}
-    assert {"ST-GCN validation accuracy", "head pose MAE",
-            "Figure 5.7 overall accuracy (%)"} <= qty
+    assert {"ST-GCN validation accuracy", "head pose MAE", "Figure 5.7 overall accuracy (%)"} <= qty
     claims = {c["claim"][:30]: c for c in record["claims"]}
     assert any(c["reproduced"] is False and "Figure 5.7" in c["claim"] for c in claims.values())
     assert record["data"] == "stub"

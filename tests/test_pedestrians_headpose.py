@@ -34,8 +34,7 @@ def _face(R, t, K, drop=()):
 
 
 def test_camera_matrix_from_image_size():
-    np.testing.assert_allclose(camera_matrix((640, 480)),
-                               [[640, 0, 320], [0, 640, 240], [0, 0, 1]])
+    np.testing.assert_allclose(camera_matrix((640, 480)), [[640, 0, 320], [0, 640, 240], [0, 0, 1]])
 
 
 def test_exact_face_gives_back_yaw_pitch_and_direction():
@@ -57,8 +56,10 @@ def test_missing_keypoint_rule():
     three = _face(R, t, K, drop=("left_ear", "left_eye"))
     assert estimate_head_pose(three, K) is None  # a profile's three points: no estimate
     assert estimate_head_pose(three, K, min_points=3)["points_used"] == 3
-    assert estimate_head_pose(_face(R, t, K, drop=("left_ear", "right_ear", "nose")), K,
-                              min_points=2) is None  # never from two points
+    assert (
+        estimate_head_pose(_face(R, t, K, drop=("left_ear", "right_ear", "nose")), K, min_points=2)
+        is None
+    )  # never from two points
     low = _face(R, t, K)
     low[[0, 14, 16], 2] = 0.05  # below min_confidence -> not used
     assert estimate_head_pose(low, K) is None

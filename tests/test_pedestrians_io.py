@@ -51,13 +51,16 @@ def test_untracked_people_are_linked_by_nearest_centroid(tmp_path):
     assert np.all(np.abs(np.diff(cen, axis=0)) <= 1.0 + 1e-9)  # nobody jumps between tracks
 
 
-@pytest.mark.parametrize("mutate, message", [
-    (lambda v: v[:-3], "has 51 values, expected 54"),
-    (lambda v: v + [0.0] * 21, "has 75 values"),
-    (lambda v: v[:5] + ["NaN"] + v[6:], "NaN"),
-    (lambda v: v[:5] + [-0.5] + v[6:], "negative confidence"),
-    (lambda v: v[:4] + [None] + v[5:], "not a number"),
-])
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda v: v[:-3], "has 51 values, expected 54"),
+        (lambda v: v + [0.0] * 21, "has 75 values"),
+        (lambda v: v[:5] + ["NaN"] + v[6:], "NaN"),
+        (lambda v: v[:5] + [-0.5] + v[6:], "negative confidence"),
+        (lambda v: v[:4] + [None] + v[5:], "not a number"),
+    ],
+)
 def test_loader_rejects_bad_person_naming_file_and_line(tmp_path, mutate, message):
     text = format_frame(_people(3, np.random.default_rng(2)))
     lines = text.splitlines()
@@ -65,8 +68,9 @@ def test_loader_rejects_bad_person_naming_file_and_line(tmp_path, mutate, messag
     person = json.loads(lines[doc_line - 1].rstrip(","))
     vals = mutate(person["pose_keypoints_2d"])
     body = json.dumps(vals).replace('"NaN"', "NaN")
-    lines[doc_line - 1] = lines[doc_line - 1].split('"pose_keypoints_2d":')[0] + \
-        f'"pose_keypoints_2d":{body}}},'
+    lines[doc_line - 1] = (
+        lines[doc_line - 1].split('"pose_keypoints_2d":')[0] + f'"pose_keypoints_2d":{body}}},'
+    )
     path = tmp_path / "bad_000000000000_keypoints.json"
     path.write_text("\n".join(lines))
     with pytest.raises(ValueError) as err:
@@ -95,15 +99,18 @@ def test_empty_frame_reads_as_no_people(tmp_path):
 
 def test_dataset_round_trip_and_bad_index(tmp_path):
     rng = np.random.default_rng(3)
-    caps = [("c0", "train", simulate(["walking"], rng, 4)),
-            ("c1", "scene", simulate(["sitting", "running"], rng, 4, spread=2.0))]
+    caps = [
+        ("c0", "train", simulate(["walking"], rng, 4)),
+        ("c1", "scene", simulate(["sitting", "running"], rng, 4, spread=2.0)),
+    ]
     write_dataset(tmp_path, caps, {"k": 1})
     meta, clips = load_dataset(tmp_path)
     assert [c.id for c in clips] == ["c0", "c1"] and meta["config"] == {"k": 1}
     assert clips[1].actions == ["sitting", "running"]
     np.testing.assert_allclose(clips[1].keypoints, caps[1][2].keypoints, atol=6e-4)
-    np.testing.assert_allclose(clips[1].truth["head_forward_cam"], caps[1][2].head_forward_cam,
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        clips[1].truth["head_forward_cam"], caps[1][2].head_forward_cam, atol=1e-4
+    )
     idx = json.loads((tmp_path / "dataset.json").read_text())
     idx["clips"][0]["split"] = "test"
     (tmp_path / "dataset.json").write_text(json.dumps(idx))
@@ -121,8 +128,7 @@ def test_dataset_round_trip_and_bad_index(tmp_path):
 def test_twin_source_generates_once_and_regenerates_on_a_new_config(tmp_path):
     from perceptlab.pedestrians.clips import TwinSource
 
-    cfg = {"seed": 0, "per_action": {"train": 1}, "n_scenes": 1, "people": [2, 2],
-           "n_frames": 3}
+    cfg = {"seed": 0, "per_action": {"train": 1}, "n_scenes": 1, "people": [2, 2], "n_frames": 3}
     src = TwinSource(tmp_path / "twin", cfg, progress=False)
     assert not src.is_current()
     _, clips = src.load()

@@ -20,7 +20,6 @@ from perceptlab.pedestrians.twin import simulate
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-
 @pytest.fixture(scope="module")
 def models():
     return build_models(tiny=True, seed=0)
@@ -34,10 +33,13 @@ def test_records_have_id_action_head_and_distances(models):
     for r in recs:
         assert r["action"] in ACTIONS and 0 < r["action_score"] <= 1
         assert sorted(d["to"] for d in r["distances"]) == sorted({10, 11, 12, 13} - {r["id"]})
-        assert all(d["text"].startswith(f"Distance between Person ID {r['id']} and Person ")
-                   for d in r["distances"])
+        assert all(
+            d["text"].startswith(f"Distance between Person ID {r['id']} and Person ")
+            for d in r["distances"]
+        )
         assert r["head_direction"] is None or {"yaw_deg", "pitch_deg", "roll_deg"} <= set(
-            r["head_direction"])
+            r["head_direction"]
+        )
 
 
 def test_batched_equals_one_by_one_and_holistic_gives_one_label(models):
@@ -45,8 +47,9 @@ def test_batched_equals_one_by_one_and_holistic_gives_one_label(models):
     a = run_pipeline(fk, models, batched=True)
     b = run_pipeline(fk, models, batched=False)
     assert [r["action"] for r in a] == [r["action"] for r in b]
-    np.testing.assert_allclose([r["action_score"] for r in a], [r["action_score"] for r in b],
-                               atol=2e-3)
+    np.testing.assert_allclose(
+        [r["action_score"] for r in a], [r["action_score"] for r in b], atol=2e-3
+    )
     h = run_pipeline(fk, models, holistic=True)
     assert len({r["action"] for r in h}) == 1
 
@@ -75,8 +78,9 @@ def _clips(seed, n=2):
     out = []
     for i, a in enumerate(ACTIONS * n):
         cap = simulate([a], rng, 12)
-        out.append(Clip(f"c{i}", "train", cap.keypoints, cap.person_ids, cap.actions,
-                        cap.image_size))
+        out.append(
+            Clip(f"c{i}", "train", cap.keypoints, cap.person_ids, cap.actions, cap.image_size)
+        )
     return out
 
 
@@ -87,14 +91,27 @@ def test_training_is_deterministic_and_resumes(tmp_path):
         torch.manual_seed(0)  # the same seed gives the same initial weights
         return STGCN(6, channels=(8, 8), strides=(1, 2))
 
-    runs = [train_action_model(small(), train, val, epochs=2, progress=False,
-                               checkpoint_dir=tmp_path / f"r{i}") for i in range(2)]
+    runs = [
+        train_action_model(
+            small(), train, val, epochs=2, progress=False, checkpoint_dir=tmp_path / f"r{i}"
+        )
+        for i in range(2)
+    ]
     h0, h1 = ([{k: v for k, v in e.items() if k != "seconds"} for e in r.history] for r in runs)
     assert h0 == h1
-    again = train_action_model(small(), train, val, epochs=2, progress=False,
-                               checkpoint_dir=tmp_path / "r0")
+    again = train_action_model(
+        small(), train, val, epochs=2, progress=False, checkpoint_dir=tmp_path / "r0"
+    )
     assert again.resumed_from == 1
-    scene = [Clip("s", "scene", np.concatenate([c.keypoints for c in _clips(2, 1)[:3]], 1),
-                  [0, 1, 2], list(ACTIONS[:3]), (640, 480))]
+    scene = [
+        Clip(
+            "s",
+            "scene",
+            np.concatenate([c.keypoints for c in _clips(2, 1)[:3]], 1),
+            [0, 1, 2],
+            list(ACTIONS[:3]),
+            (640, 480),
+        )
+    ]
     acc = scene_accuracies(runs[0].model, scene, ACTIONS)
     assert acc["n_pedestrians"] == 3 and len(set(acc["holistic_pred"])) == 1

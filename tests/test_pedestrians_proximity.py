@@ -34,9 +34,13 @@ def test_figure_5_7_recomputed_from_its_own_gt_and_p():
 def _person_at(xy, K, T_cw, torso=0.5, height=0.9):
     """Keypoints (18, 3) with neck and hips of an upright torso standing at floor point xy."""
     kp = np.zeros((18, 3))
-    pts = {1: [xy[0], xy[1], height + torso], 8: [xy[0], xy[1] - 0.1, height],
-           11: [xy[0], xy[1] + 0.1, height], 10: [xy[0], xy[1] - 0.1, 0.07],
-           13: [xy[0], xy[1] + 0.1, 0.07]}
+    pts = {
+        1: [xy[0], xy[1], height + torso],
+        8: [xy[0], xy[1] - 0.1, height],
+        11: [xy[0], xy[1] + 0.1, height],
+        10: [xy[0], xy[1] - 0.1, 0.07],
+        13: [xy[0], xy[1] + 0.1, 0.07],
+    }
     for i, p in pts.items():
         uv, _ = project_points(K, T_cw, np.array([p]))
         kp[i] = [uv[0, 0], uv[0, 1], 0.9]

@@ -8,7 +8,6 @@ from perceptlab.pedestrians.stgcn import FULL_CHANNELS, STGCN, GraphConv, STGCNB
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-
 def test_full_stack_is_the_ten_blocks_of_the_issue():
     m = STGCN(6)
     assert [b.gcn.out_channels for b in m.blocks] == [64, 64, 64, 64, 128, 128, 128, 256, 256, 256]

@@ -45,8 +45,9 @@ def test_noise_free_twin_is_the_pinhole_projection_of_the_joints():
 
 def test_detector_noise_misses_and_scores():
     rng = np.random.default_rng(2)
-    cap = simulate(["jogging"] * 3, rng, 10, spread=2.0,
-                   noise=DetectorNoise(scale=0.3, drop_prob=0.2))
+    cap = simulate(
+        ["jogging"] * 3, rng, 10, spread=2.0, noise=DetectorNoise(scale=0.3, drop_prob=0.2)
+    )
     kp = cap.keypoints
     missing = kp[..., 2] == 0
     assert 0.15 < missing.mean() < 0.6

@@ -30,18 +30,21 @@ def test_paper_grid_has_the_nine_points_of_section_5a():
     assert check_grid({"adam": 1e-3}) == {"adam": (0.001,)}  # a bare number is one point
 
 
-@pytest.mark.parametrize("grid, match", [
-    ({"rmsprop": [0.1]}, "unknown optimizer 'rmsprop'"),
-    ({"sgd": []}, r"'sgd'\]: no learning rates"),
-    ({"adam": [0.0]}, r"learning rate 0.0 is not in \(0, 1\]"),
-    ({"adam": [2.0]}, "not in"),
-    ({"adam": [float("nan")]}, "not in"),
-    ({"adam": [True]}, "not in"),
-    ({"adam": ["0.1"]}, "not in"),
-    ({"sgd": [0.1, 0.1]}, "repeated"),
-    ({}, "non-empty"),
-    ("fast", "'paper'"),
-])
+@pytest.mark.parametrize(
+    "grid, match",
+    [
+        ({"rmsprop": [0.1]}, "unknown optimizer 'rmsprop'"),
+        ({"sgd": []}, r"'sgd'\]: no learning rates"),
+        ({"adam": [0.0]}, r"learning rate 0.0 is not in \(0, 1\]"),
+        ({"adam": [2.0]}, "not in"),
+        ({"adam": [float("nan")]}, "not in"),
+        ({"adam": [True]}, "not in"),
+        ({"adam": ["0.1"]}, "not in"),
+        ({"sgd": [0.1, 0.1]}, "repeated"),
+        ({}, "non-empty"),
+        ("fast", "'paper'"),
+    ],
+)
 def test_bad_grids_name_the_parameter(grid, match):
     with pytest.raises(ValueError, match=match) as err:
         check_grid(grid, "big_lr_grid")
@@ -57,12 +60,15 @@ def test_point_keys_round_trip():
 
 def test_best_point_single_and_multi_task():
     assert best_point({"a": {"person_f1": 0.7}, "b": {"person_f1": 0.9}}) == "b"
-    assert best_point({"a": {"orientation_mae_deg": 20.0},
-                       "b": {"orientation_mae_deg": 30.0}}) == "a"
+    assert (
+        best_point({"a": {"orientation_mae_deg": 20.0}, "b": {"orientation_mae_deg": 30.0}}) == "a"
+    )
     # rank sums O + P: a 1+3, b 2+1, c 3+2 -> b; ties would go to the earlier key
-    val = {"a": {"orientation_mae_deg": 10.0, "posture_bacc": 0.5},
-           "b": {"orientation_mae_deg": 12.0, "posture_bacc": 0.9},
-           "c": {"orientation_mae_deg": 15.0, "posture_bacc": 0.8}}
+    val = {
+        "a": {"orientation_mae_deg": 10.0, "posture_bacc": 0.5},
+        "b": {"orientation_mae_deg": 12.0, "posture_bacc": 0.9},
+        "c": {"orientation_mae_deg": 15.0, "posture_bacc": 0.8},
+    }
     assert best_point(val) == "b"
     assert best_point({"x": {"person_f1": 0.5}, "y": {"person_f1": 0.5}}) == "x"
     with pytest.raises(ValueError, match="no runs"):
@@ -72,8 +78,14 @@ def test_best_point_single_and_multi_task():
 def test_search_lr_trains_every_point_and_keeps_the_best_on_validation(tmp_path):
     d = _data(24)
     data = {"train": d, "valid": _data(24, seed=1), "test": _data(24, seed=2)}
-    cfg = TrainConfig(backbone="mobilenet_v2_0.25", tasks=("person", "posture"),
-                      input_size=(32, 32), epochs=2, batch_size=8, seed=0)
+    cfg = TrainConfig(
+        backbone="mobilenet_v2_0.25",
+        tasks=("person", "posture"),
+        input_size=(32, 32),
+        epochs=2,
+        batch_size=8,
+        seed=0,
+    )
     grid = {"adam": [1e-3, 1e-2], "sgd": [0.05]}
     g = search_lr(cfg, data, grid, checkpoint_root=tmp_path)
     assert list(g.points) == ["adam@0.001", "adam@0.01", "sgd@0.05"]
@@ -95,8 +107,14 @@ def test_prune_keeps_the_winner_and_the_losers_metrics(tmp_path, monkeypatch):
     import perceptlab.person.lr_grid as lg
 
     data = {"train": _data(24), "valid": _data(24, seed=1), "test": _data(24, seed=2)}
-    cfg = TrainConfig(backbone="mobilenet_v2_0.25", tasks=("person",), input_size=(32, 32),
-                      epochs=2, batch_size=8, seed=0)
+    cfg = TrainConfig(
+        backbone="mobilenet_v2_0.25",
+        tasks=("person",),
+        input_size=(32, 32),
+        epochs=2,
+        batch_size=8,
+        seed=0,
+    )
     grid = {"adam": [1e-3, 1e-2], "sgd": [0.05]}
     g = search_lr(cfg, data, grid, checkpoint_root=tmp_path, prune=True)
     folders = [p for p in tmp_path.iterdir() if p.is_dir()]
@@ -105,8 +123,9 @@ def test_prune_keeps_the_winner_and_the_losers_metrics(tmp_path, monkeypatch):
     # a rerun trains nothing new: the winner resumes, the losers come from their json
     trained = []
     real = lg.train_person_net
-    monkeypatch.setattr(lg, "train_person_net",
-                        lambda c, *a, **k: trained.append(c) or real(c, *a, **k))
+    monkeypatch.setattr(
+        lg, "train_person_net", lambda c, *a, **k: trained.append(c) or real(c, *a, **k)
+    )
     again = search_lr(cfg, data, grid, checkpoint_root=tmp_path, prune=True)
     assert again.points == g.points and again.best_key == g.best_key
     assert [(c.optimizer, c.lr) for c in trained] == [(g.optimizer, g.lr)]

@@ -21,8 +21,9 @@ def test_donet_matches_the_paper():
     assert out["person"].shape == (3, 2) and out["posture"].shape == (3, 3)
     assert torch.allclose(out["orientation"].norm(dim=1), torch.ones(3), atol=1e-5)
     # Fig. 4a: one linear layer per task on the shared 512-unit layer
-    assert all(isinstance(h[-1], torch.nn.Linear) and h[-1].in_features == 512
-               for h in net.heads.values())
+    assert all(
+        isinstance(h[-1], torch.nn.Linear) and h[-1].in_features == 512 for h in net.heads.values()
+    )
 
 
 @pytest.mark.parametrize("name", ["mobilenet_v2_0.25", "resnet18", "efficientnet_b0"])
@@ -65,8 +66,11 @@ def test_missing_labels_are_masked_out():
     logits = torch.randn(4, 3, requires_grad=True)
     ori = torch.nn.functional.normalize(torch.randn(4, 2), dim=1).requires_grad_()
     out = {"posture": logits, "orientation": ori, "person": torch.randn(4, 2, requires_grad=True)}
-    batch = {"posture": torch.tensor([0, -1, 2, -1]), "person": torch.tensor([1, 1, 1, 0]),
-             "orientation": torch.tensor([10.0, float("nan"), float("nan"), 200.0])}
+    batch = {
+        "posture": torch.tensor([0, -1, 2, -1]),
+        "person": torch.tensor([1, 1, 1, 0]),
+        "orientation": torch.tensor([10.0, float("nan"), float("nan"), 200.0]),
+    }
     lp, lo = task_losses(out, batch, ("posture", "orientation"))
     ref = torch.nn.functional.cross_entropy(logits[[0, 2]], torch.tensor([0, 2]))
     assert lp.item() == pytest.approx(ref.item())
@@ -99,8 +103,12 @@ def test_preprocess_nearest_scale_and_mask():
 def test_flip_mirrors_image_and_orientation():
     assert np.allclose(flip_orientation([0, 90, 359, 180]), [0, 270, 1, 180])
     x = torch.arange(2 * 6, dtype=torch.float32).reshape(2, 1, 2, 3)
-    b = {"x": x, "orientation": torch.tensor([30.0, float("nan")]), "person": torch.tensor([1, 1]),
-         "posture": torch.tensor([0, 1])}
+    b = {
+        "x": x,
+        "orientation": torch.tensor([30.0, float("nan")]),
+        "person": torch.tensor([1, 1]),
+        "posture": torch.tensor([0, 1]),
+    }
     f = flip_batch(b, torch.tensor([True, True]))
     assert torch.equal(f["x"][0, 0, 0], torch.tensor([2.0, 1.0, 0.0]))
     assert f["orientation"][0].item() == pytest.approx(330.0) and torch.isnan(f["orientation"][1])

@@ -11,11 +11,20 @@ from perceptlab.person import formats as nicr
 
 
 def _mt(tmp_path, cls="standing", shape=(6, 4)):
-    depth = (np.arange(np.prod(shape), dtype=np.uint16).reshape(shape) + 1000)
+    depth = np.arange(np.prod(shape), dtype=np.uint16).reshape(shape) + 1000
     mask = np.zeros(shape, bool)
     mask[1:-1, 1:-1] = True
-    nicr.write_multitask_sample(tmp_path, "train", "person-standing", "p3_tape-x", "00001_1",
-                                depth, mask, (10, 20, 10 + shape[1], 20 + shape[0]), cls)
+    nicr.write_multitask_sample(
+        tmp_path,
+        "train",
+        "person-standing",
+        "p3_tape-x",
+        "00001_1",
+        depth,
+        mask,
+        (10, 20, 10 + shape[1], 20 + shape[0]),
+        cls,
+    )
     base = tmp_path / "train" / "person-standing"
     jp = base / "json" / "p3_tape-x" / "00001_1.json"
     return depth, mask, jp, base / "instances" / "p3_tape-x"
@@ -24,8 +33,9 @@ def _mt(tmp_path, cls="standing", shape=(6, 4)):
 def _or(tmp_path, degree=45.0):
     depth = np.full((5, 3), 2500, np.uint16)
     mask = np.ones((5, 3), bool)
-    nicr.write_orientation_sample(tmp_path, "train", 7, "p7-s-Kinect1-1-Take1", depth, mask,
-                                  (2, 4, 5, 9), degree)
+    nicr.write_orientation_sample(
+        tmp_path, "train", 7, "p7-s-Kinect1-1-Take1", depth, mask, (2, 4, 5, 9), degree
+    )
     return tmp_path / "training" / "json" / "p7" / "p7-s-Kinect1-1-Take1.json"
 
 
@@ -37,8 +47,9 @@ def test_multitask_round_trip(tmp_path):
     assert np.isnan(rec.orientation_deg)
 
 
-@pytest.mark.parametrize("cls,person,posture", [("sitting", 1, 2), ("other", 1, -1),
-                                                ("negative", 0, -1)])
+@pytest.mark.parametrize(
+    "cls,person,posture", [("sitting", 1, 2), ("other", 1, -1), ("negative", 0, -1)]
+)
 def test_multitask_classes(tmp_path, cls, person, posture):
     _mt(tmp_path, cls)
     (rec,) = nicr.load_multitask(tmp_path, "train")

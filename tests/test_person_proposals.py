@@ -54,8 +54,9 @@ def _scene():
     wall = Rectangle((9.0, 0, 1.5), (0, 1, 0), (0, 0, 1), (20, 3.0), class_id=2, instance_id=2)
     rng = np.random.default_rng(1)
     a, _ = posed_person(PersonSpec(0, BodyShape(1.8, 1.0), "standing", (3.0, 1.0), 0.0), rng, 10)
-    b, _ = posed_person(PersonSpec(1, BodyShape(1.6, 1.0), "sitting", (5.0, -1.5), 90.0, "chair"),
-                        rng, 11)
+    b, _ = posed_person(
+        PersonSpec(1, BodyShape(1.6, 1.0), "sitting", (5.0, -1.5), 90.0, "chair"), rng, 11
+    )
     box = scene_object("box", (6.0, 1.5), 0.2, rng, 12)
     return render([floor, wall] + a + b + box, KINECT2, T), T
 

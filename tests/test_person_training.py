@@ -56,8 +56,9 @@ def test_mixed_loader_puts_every_group_in_every_batch():
 
 
 def _cfg(**kw):
-    base = dict(backbone="mobilenet_v2_0.25", input_size=(32, 32), epochs=3, batch_size=8,
-                lr=3e-3, seed=0)
+    base = dict(
+        backbone="mobilenet_v2_0.25", input_size=(32, 32), epochs=3, batch_size=8, lr=3e-3, seed=0
+    )
     base.update(kw)
     return TrainConfig(**base)
 
@@ -81,16 +82,18 @@ def test_same_seed_same_metrics_and_resume(tmp_path):
 
 def test_training_learns_the_toy_task_and_logs_weights():
     d = _data(36)
-    r = train_person_net(_cfg(epochs=6, weights=(("person", 0.4), ("posture", 0.3),
-                                                 ("orientation", 0.3))), d, d)
+    r = train_person_net(
+        _cfg(epochs=6, weights=(("person", 0.4), ("posture", 0.3), ("orientation", 0.3))), d, d
+    )
     assert r.history[-1]["train_loss"] < r.history[0]["train_loss"]
     assert max(h["val_person_f1"] for h in r.history) >= 0.8
     assert r.history[0]["weight_0"] == pytest.approx(0.4)
     assert r.best_epoch == rank_sum_epoch(r.history)
 
 
-@pytest.mark.parametrize("method,hyper", [("dwa", (("T", 2.0),)), ("uncertainty", ()),
-                                          ("gradnorm", (("alpha", 1.5),))])
+@pytest.mark.parametrize(
+    "method,hyper", [("dwa", (("T", 2.0),)), ("uncertainty", ()), ("gradnorm", (("alpha", 1.5),))]
+)
 def test_automatic_weightings_train(method, hyper):
     r = train_person_net(_cfg(epochs=3, weighting=method, hyper=hyper), _data(), _data())
     w = np.array([[h[f"weight_{i}"] for i in range(3)] for h in r.history])
@@ -106,9 +109,11 @@ def test_single_task_selects_its_own_metric():
 
 
 def test_rank_sum_epoch_known_answer():
-    hist = [{"val_orientation_mae_deg": 10, "val_posture_bacc": 0.9, "val_person_f1": 0.5},
-            {"val_orientation_mae_deg": 12, "val_posture_bacc": 0.8, "val_person_f1": 0.9},
-            {"val_orientation_mae_deg": 11, "val_posture_bacc": 0.85, "val_person_f1": 0.8}]
+    hist = [
+        {"val_orientation_mae_deg": 10, "val_posture_bacc": 0.9, "val_person_f1": 0.5},
+        {"val_orientation_mae_deg": 12, "val_posture_bacc": 0.8, "val_person_f1": 0.9},
+        {"val_orientation_mae_deg": 11, "val_posture_bacc": 0.85, "val_person_f1": 0.8},
+    ]
     # ranks O: 1 3 2, P: 1 3 2, I: 3 1 2 -> sums 5 7 6
     assert rank_sum_epoch(hist) == 0
     assert own_best_epoch(hist, "person") == 1 and own_best_epoch(hist, "orientation") == 0
@@ -121,8 +126,9 @@ def test_best_threshold_and_detection_curve():
     y = np.array([1, 1, 0, 1])
     t = best_threshold(prob, y)
     assert t == pytest.approx(0.2)  # all positive: F1 = 6/7 beats 0.8 at threshold 0.8
-    det = detection_curve([np.array([0.9, 0.2]), np.array([0.6])], [np.array([1, 0]),
-                                                                    np.array([0])], [2, 1])
+    det = detection_curve(
+        [np.array([0.9, 0.2]), np.array([0.6])], [np.array([1, 0]), np.array([0])], [2, 1]
+    )
     assert det["miss_rate"][0] == pytest.approx(2 / 3)  # one of three persons found
     assert det["miss_rate_at_1_fppf"] == pytest.approx(2 / 3)
 
@@ -162,10 +168,12 @@ def test_twin_is_deterministic_and_splits_by_identity():
 def test_best_pairs_ranks_the_dual_grid_on_validation():
     from perceptlab.person.experiments import best_pairs
 
-    val = {"0.2": {"orientation_mae_deg": 30.0, "posture_bacc": 0.90},
-           "0.5": {"orientation_mae_deg": 20.0, "posture_bacc": 0.80},
-           "0.8": {"orientation_mae_deg": 10.0, "posture_bacc": 0.70},
-           "0.9": {"orientation_mae_deg": 12.0, "posture_bacc": 0.85}}
+    val = {
+        "0.2": {"orientation_mae_deg": 30.0, "posture_bacc": 0.90},
+        "0.5": {"orientation_mae_deg": 20.0, "posture_bacc": 0.80},
+        "0.8": {"orientation_mae_deg": 10.0, "posture_bacc": 0.70},
+        "0.9": {"orientation_mae_deg": 12.0, "posture_bacc": 0.85},
+    }
     # rank sums O + P: 4+1, 3+3, 1+4, 2+2 -> 0.9 first, then the tie 0.2 / 0.8 in grid order
     assert best_pairs(val) == [(0.9, 0.1), (0.2, 0.8)]
     assert best_pairs(val, k=1) == [(0.9, 0.1)]
@@ -176,21 +184,28 @@ def test_best_pairs_ranks_the_dual_grid_on_validation():
 def test_spread_and_error_per_task_known_values():
     from perceptlab.person.evaluation import spread_and_error, uncertainty_summary
 
-    data = {"x": torch.zeros(4, 1, 2, 2), "person": torch.tensor([1, 1, 0, 1]),
-            "posture": torch.tensor([0, 2, -1, -1]),
-            "orientation": torch.tensor([float("nan"), float("nan"), float("nan"), 350.0])}
-    mc = {"person_mean": np.array([0.9, 0.6, 0.2, 0.5]),
-          "person_std": np.array([0.05, 0.3, 0.1, 0.2]),
-          "posture_mean": np.array([[0.7, 0.2, 0.1], [0.5, 0.1, 0.4], [1, 0, 0], [1, 0, 0]]),
-          "posture_std": np.array([0.1, 0.3, 0.0, 0.0]),
-          "orientation_mean_deg": np.array([0.0, 0.0, 0.0, 10.0]),
-          "orientation_spread_deg": np.array([1.0, 2.0, 3.0, 4.0])}
+    data = {
+        "x": torch.zeros(4, 1, 2, 2),
+        "person": torch.tensor([1, 1, 0, 1]),
+        "posture": torch.tensor([0, 2, -1, -1]),
+        "orientation": torch.tensor([float("nan"), float("nan"), float("nan"), 350.0]),
+    }
+    mc = {
+        "person_mean": np.array([0.9, 0.6, 0.2, 0.5]),
+        "person_std": np.array([0.05, 0.3, 0.1, 0.2]),
+        "posture_mean": np.array([[0.7, 0.2, 0.1], [0.5, 0.1, 0.4], [1, 0, 0], [1, 0, 0]]),
+        "posture_std": np.array([0.1, 0.3, 0.0, 0.0]),
+        "orientation_mean_deg": np.array([0.0, 0.0, 0.0, 10.0]),
+        "orientation_spread_deg": np.array([1.0, 2.0, 3.0, 4.0]),
+    }
     pairs = spread_and_error(mc, data)
     assert np.allclose(pairs["person"][1], [0.1, 0.4, 0.2, 0.5])
-    assert np.allclose(pairs["posture"][0], [0.1, 0.3]) and np.allclose(pairs["posture"][1],
-                                                                          [0.3, 0.6])
-    assert np.allclose(pairs["orientation"][0], [4.0]) and np.allclose(pairs["orientation"][1],
-                                                                         [20.0])  # wraps
+    assert np.allclose(pairs["posture"][0], [0.1, 0.3]) and np.allclose(
+        pairs["posture"][1], [0.3, 0.6]
+    )
+    assert np.allclose(pairs["orientation"][0], [4.0]) and np.allclose(
+        pairs["orientation"][1], [20.0]
+    )  # wraps
     s = uncertainty_summary(pairs)
     assert s["person"]["spearman_spread_error"] == pytest.approx(0.8)  # ranks 1423 vs 1324
     assert s["orientation"]["spearman_spread_error"] is None and s["orientation"]["n"] == 1

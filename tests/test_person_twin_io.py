@@ -12,17 +12,31 @@ from perceptlab.person import generate
 from perceptlab.person.scenes import KINECT2
 from perceptlab.person.twin import TwinFrame
 
-SMALL = generate.TwinConfig(n_identities=3, n_orientation_only=3, n_shared=1, per_posture=1,
-                            per_orientation_person=1, per_building=1, min_distance=5.0,
-                            n_frames=0)
+SMALL = generate.TwinConfig(
+    n_identities=3,
+    n_orientation_only=3,
+    n_shared=1,
+    per_posture=1,
+    per_orientation_person=1,
+    per_building=1,
+    min_distance=5.0,
+    n_frames=0,
+)
 
 
 def _frame(value=2.5):
     depth = np.full((KINECT2.height, KINECT2.width), value, np.float32)
     inst = np.zeros(depth.shape, np.int32)
     inst[100:200, 50:90] = 20
-    persons = [{"instance_id": 20, "identity": "p1", "posture": "sitting",
-                "orientation_deg": 30.0, "distance": 2.5}]
+    persons = [
+        {
+            "instance_id": 20,
+            "identity": "p1",
+            "posture": "sitting",
+            "orientation_deg": 30.0,
+            "distance": 2.5,
+        }
+    ]
     return TwinFrame(depth, inst, persons, np.eye(4))
 
 
@@ -69,8 +83,9 @@ def test_ensure_twin_caches_by_config_and_keeps_the_old_twin_on_failure(tmp_path
 
     monkeypatch.setattr(generate, "write_twin", boom)
     with pytest.raises(RuntimeError, match="interrupted"):
-        generate.ensure_twin(d, generate.TwinConfig(**{**SMALL.__dict__, "seed": 1}),
-                             progress=False)
+        generate.ensure_twin(
+            d, generate.TwinConfig(**{**SMALL.__dict__, "seed": 1}), progress=False
+        )
     # the complete old twin is still there, stamped with its own config
     assert json.loads((d / "twin_config.json").read_text())["seed"] == 0
     assert len(nicr.load_all(d, "train")) == len(recs["train"])

@@ -124,8 +124,12 @@ def test_limit_threads_sets_torch_and_blas_and_restores():
 
 def test_interleaved_latency_alternates_calls():
     order = []
-    out = pf.interleaved_latency({"a": lambda: order.append("a"), "b": lambda: order.append("b")},
-                                 warmup=1, repeats=3, threads=1)
+    out = pf.interleaved_latency(
+        {"a": lambda: order.append("a"), "b": lambda: order.append("b")},
+        warmup=1,
+        repeats=3,
+        threads=1,
+    )
     assert order == ["a", "b"] + ["a", "b"] * 3  # warm-up of each, then alternating rounds
     assert set(out) == {"a", "b"} and out["a"]["repeats"] == 3 and out["b"]["threads"] == 1
     assert all(v["median_ms"] >= 0 and v["iqr_ms"] >= 0 for v in out.values())

@@ -8,13 +8,26 @@ from perceptlab.latency import suite as su
 
 
 def _row(model, threads, ms, device="cpu", share=0.1):
-    return {"model": model, "batch": 20, "threads": threads, "device": device,
-            "median_ms": ms, "hz": 1000 / ms, "params": 7, "gflops": 0.5, "share_of_peak": share}
+    return {
+        "model": model,
+        "batch": 20,
+        "threads": threads,
+        "device": device,
+        "median_ms": ms,
+        "hz": 1000 / ms,
+        "params": 7,
+        "gflops": 0.5,
+        "share_of_peak": share,
+    }
 
 
 def test_backbone_summary_picks_one_and_all_threads():
-    rows = [_row("a", 2, 50.0, share=0.3), _row("a", 1, 80.0, share=0.2),
-            _row("a", None, 5.0, device="cuda"), _row("b", 1, 10.0)]
+    rows = [
+        _row("a", 2, 50.0, share=0.3),
+        _row("a", 1, 80.0, share=0.2),
+        _row("a", None, 5.0, device="cuda"),
+        _row("b", 1, 10.0),
+    ]
     out = su.backbone_summary(rows)
     a = out["a"]
     assert a["batch20_ms_1thread"] == 80.0 and a["batch20_ms_all_threads"] == 50.0
@@ -32,11 +45,18 @@ def test_time_models_rows_share_and_one_model_at_a_time():
         def make():
             built.append(width)
             return nn.Linear(8, width)
+
         return make
 
     x = torch.randn(4, 8)
-    rows = su.time_models({"w2": factory(2), "w6": factory(6)}, {"w2": x, "w6": x},
-                          threads=(1,), peak={"1": 5.0}, warmup=0, repeats=2)
+    rows = su.time_models(
+        {"w2": factory(2), "w6": factory(6)},
+        {"w2": x, "w6": x},
+        threads=(1,),
+        peak={"1": 5.0},
+        warmup=0,
+        repeats=2,
+    )
     assert built == [2, 6]
     assert [r["model"] for r in rows] == ["w2", "w6"]
     r = rows[1]
@@ -58,8 +78,13 @@ class Shared(nn.Module):
 
 def test_multi_vs_single_ratios_from_parameter_counts():
     x = torch.randn(3, 16)
-    res = su.multi_vs_single((Shared(2), x), {"a": (Shared(1), x), "b": (Shared(1), (x,))},
-                             threads=1, warmup=0, repeats=2)
+    res = su.multi_vs_single(
+        (Shared(2), x),
+        {"a": (Shared(1), x), "b": (Shared(1), (x,))},
+        threads=1,
+        warmup=0,
+        repeats=2,
+    )
     trunk, head = 16 * 16 + 16, 2 * 16 + 2
     assert res["multi_params"] == trunk + 2 * head
     assert res["singles_params"] == 2 * (trunk + head)
@@ -93,15 +118,25 @@ def test_try_import_names_what_is_missing():
 
 def test_time_models_budget_cuts_repeats_but_not_below_minimum():
     x = torch.randn(2, 8)
-    rows = su.time_models({"lin": lambda: nn.Linear(8, 2)}, {"lin": x}, threads=(1,),
-                          peak={}, warmup=1, repeats=50, budget_s=0.0, min_repeats=4)
+    rows = su.time_models(
+        {"lin": lambda: nn.Linear(8, 2)},
+        {"lin": x},
+        threads=(1,),
+        peak={},
+        warmup=1,
+        repeats=50,
+        budget_s=0.0,
+        min_repeats=4,
+    )
     assert rows[0]["repeats"] == 4
     assert rows[0]["share_of_peak"] is None  # no peak for this setting
 
 
 def test_rows_markdown_columns_and_missing_values():
-    text = su.rows_markdown([{"model": "a", "median_ms": 1.23456, "params": 5}],
-                            {"model": "model", "median_ms": "ms", "params": "params", "x": "x"})
+    text = su.rows_markdown(
+        [{"model": "a", "median_ms": 1.23456, "params": 5}],
+        {"model": "model", "median_ms": "ms", "params": "params", "x": "x"},
+    )
     lines = text.splitlines()
     assert lines[0] == "| model | ms | params | x |" and lines[1] == "|---|---|---|---|"
     assert lines[2] == "| a | 1.235 | 5 | – |"
@@ -119,8 +154,9 @@ def test_time_models_counts_flops_once_per_model(monkeypatch):
 
     monkeypatch.setattr(pf, "count_flops", counting)
     x = torch.randn(3, 8)
-    rows = su.time_models({"lin": lambda: nn.Linear(8, 4)}, {"lin": x}, threads=(1, 2),
-                          peak={}, warmup=0, repeats=1)
+    rows = su.time_models(
+        {"lin": lambda: nn.Linear(8, 4)}, {"lin": x}, threads=(1, 2), peak={}, warmup=0, repeats=1
+    )
     assert calls == ["Linear"]  # the second thread setting reuses the count
     assert [r["threads"] for r in rows] == [1, 2]
     assert rows[0]["flops"] == rows[1]["flops"] == 2 * 3 * 8 * 4
@@ -141,8 +177,16 @@ def test_time_models_budget_counts_flops_in_the_sizing_call(monkeypatch):
             return super().forward(x)
 
     x = torch.randn(3, 8)
-    rows = su.time_models({"lin": lambda: Lin(8, 4)}, {"lin": x}, threads=(1, 2), peak={},
-                          warmup=1, repeats=2, budget_s=10.0, min_repeats=1)
+    rows = su.time_models(
+        {"lin": lambda: Lin(8, 4)},
+        {"lin": x},
+        threads=(1, 2),
+        peak={},
+        warmup=1,
+        repeats=2,
+        budget_s=10.0,
+        min_repeats=1,
+    )
     assert calls == [1] and all(r["flops"] == 2 * 3 * 8 * 4 for r in rows)
     # setting 1: the counted sizing call + 2 repeats; setting 2: a sizing call + 2 repeats
     assert len(forwards) == 3 + 3 and [r["repeats"] for r in rows] == [2, 2]

@@ -12,8 +12,9 @@ class TwoHead(nn.Module):
 
     def __init__(self):
         super().__init__()
-        self.body = nn.Sequential(nn.Conv2d(1, 8, 3, padding=1), nn.ReLU(),
-                                  nn.AdaptiveAvgPool2d(1), nn.Flatten())
+        self.body = nn.Sequential(
+            nn.Conv2d(1, 8, 3, padding=1), nn.ReLU(), nn.AdaptiveAvgPool2d(1), nn.Flatten()
+        )
         self.a = nn.Linear(8, 3)
         self.b = nn.Linear(8, 2)
 
@@ -37,8 +38,12 @@ def test_variants_copy_the_model_and_agree_with_eager():
     with torch.no_grad():
         ref = pv.flatten_outputs(model.eval()(x))
     model.train()
-    for name, tol in (("eager_fp32", 1e-6), ("channels_last", 1e-5),
-                      ("int8_dynamic_linear", 0.05), ("bf16_autocast", 0.05)):
+    for name, tol in (
+        ("eager_fp32", 1e-6),
+        ("channels_last", 1e-5),
+        ("int8_dynamic_linear", 0.05),
+        ("bf16_autocast", 0.05),
+    ):
         runner = pv.make_variant(name, model)
         with torch.no_grad():
             got = pv.flatten_outputs(runner(x))
@@ -54,8 +59,9 @@ def test_int8_variant_replaces_only_linear_layers():
     mods = list(runner.model.modules())
     assert any(type(m) is nn.Conv2d for m in mods)
     assert not any(type(m) is nn.Linear for m in mods)
-    assert sum("quantized" in type(m).__module__ and type(m).__name__ == "Linear"
-               for m in mods) == 2
+    assert (
+        sum("quantized" in type(m).__module__ and type(m).__name__ == "Linear" for m in mods) == 2
+    )
     with pytest.raises(pv.VariantUnavailable, match="no nn.Linear"):
         pv.make_variant("int8_dynamic_linear", nn.Conv2d(1, 1, 1))
 
@@ -71,9 +77,15 @@ def test_compare_variants_reports_failures_skips_and_metric_change():
         out = pv.flatten_outputs(runner(x))
         return {"mean_a": float(out[0].mean())}
 
-    res = pv.compare_variants(model, x, ("channels_last", "fp16_cuda", "torch_compile"),
-                              warmup=0, repeats=2, evaluate=evaluate,
-                              skip={"torch_compile": "too slow for a unit test"})
+    res = pv.compare_variants(
+        model,
+        x,
+        ("channels_last", "fp16_cuda", "torch_compile"),
+        warmup=0,
+        repeats=2,
+        evaluate=evaluate,
+        skip={"torch_compile": "too slow for a unit test"},
+    )
     assert list(res) == ["eager_fp32", "channels_last", "fp16_cuda", "torch_compile"]
     assert res["torch_compile"] == {"skipped": "too slow for a unit test"}
     if not torch.cuda.is_available():
@@ -93,8 +105,9 @@ def test_compare_variants_failure_inside_a_variant_is_reported():
                 raise RuntimeError("bf16 kernel missing")
             return super().forward(x)
 
-    res = pv.compare_variants(NoBF16(), torch.randn(2, 1, 8, 8), ("bf16_autocast",),
-                              warmup=0, repeats=1)
+    res = pv.compare_variants(
+        NoBF16(), torch.randn(2, 1, 8, 8), ("bf16_autocast",), warmup=0, repeats=1
+    )
     assert res["bf16_autocast"] == {"failed": "RuntimeError: bf16 kernel missing"}
 
 
@@ -113,9 +126,14 @@ def test_same_seed_same_non_timing_results():
     def once():
         torch.manual_seed(0)
         model, x = TwoHead(), torch.randn(3, 1, 8, 8)
-        res = pv.compare_variants(model, x, ("channels_last", "int8_dynamic_linear"), warmup=0,
-                                  repeats=1, evaluate=lambda r: {
-                                      "s": float(pv.flatten_outputs(r(x))[0].sum())})
+        res = pv.compare_variants(
+            model,
+            x,
+            ("channels_last", "int8_dynamic_linear"),
+            warmup=0,
+            repeats=1,
+            evaluate=lambda r: {"s": float(pv.flatten_outputs(r(x))[0].sum())},
+        )
         return {v: (r["metrics"], r["max_abs_diff"]) for v, r in res.items()}
 
     assert once() == once()

@@ -182,9 +182,20 @@ def test_resume_after_interruption_matches_uninterrupted(tmp_path, steps_per_epo
 def test_finished_run_that_is_not_extendable_drops_the_optimizer_state(tmp_path):
     def go(ckpt, epochs, extendable):
         model, opt, sched, train, val = setup(scheduler=True)
-        return fit(model, train, loss_fn=xent, optimizer=opt, scheduler=sched, epochs=epochs,
-                   val_loader=val, evaluate=evaluate, select=("val_loss", "min"),
-                   checkpoint_dir=ckpt, extendable=extendable, progress=False)
+        return fit(
+            model,
+            train,
+            loss_fn=xent,
+            optimizer=opt,
+            scheduler=sched,
+            epochs=epochs,
+            val_loader=val,
+            evaluate=evaluate,
+            select=("val_loss", "min"),
+            checkpoint_dir=ckpt,
+            extendable=extendable,
+            progress=False,
+        )
 
     a = go(tmp_path / "a", 3, False)
     last = torch.load(tmp_path / "a" / "last.pt", weights_only=True)

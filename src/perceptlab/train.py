@@ -456,10 +456,8 @@ def fit(
                     "config": run_config,
                     "epoch": epoch,
                     "model": model.state_dict(),
-                    "optimizer": None if finished or optimizer is None
-                    else optimizer.state_dict(),
-                    "scheduler": None if finished or scheduler is None
-                    else scheduler.state_dict(),
+                    "optimizer": None if finished or optimizer is None else optimizer.state_dict(),
+                    "scheduler": None if finished or scheduler is None else scheduler.state_dict(),
                     "finished": finished,
                     "history": history,
                     "best_epoch": best_epoch,

@@ -19,8 +19,12 @@ CASES = ((224, 1, "fc7_batch1"), (224, 16, "fc7_batch16"), (128, 16, "fc7_128px_
 def run(quick: bool = False) -> dict:
     weights = find_vgg19_weights()
     net = VGG19FC7(weights)
-    out = {"input": "224x224 (and 128x128 where named)", "threads": torch.get_num_threads(),
-           "device": "cpu", "weights": "imagenet" if weights is not None else "random"}
+    out = {
+        "input": "224x224 (and 128x128 where named)",
+        "threads": torch.get_num_threads(),
+        "device": "cpu",
+        "weights": "imagenet" if weights is not None else "random",
+    }
     for size, batch, name in CASES:  # measure_latency runs under torch.inference_mode
         x = torch.randn(batch, 3, size, size)
         lat = measure_latency(lambda x=x: net(x), warmup=1, repeats=2 if quick else 5)

@@ -17,8 +17,10 @@ def load_domains(data_dir, indoor_scene: str = "Dome", outdoor_scene: str = "Map
     for dom, scene in zip(DOMAINS, (indoor_scene, outdoor_scene)):
         root = Path(data_dir) / scene
         if not root.is_dir():
-            raise FileNotFoundError(f"{root}: scene folder not found (parameter "
-                                    f"'{dom}_scene' = {scene!r}, data_dir = {data_dir})")
+            raise FileNotFoundError(
+                f"{root}: scene folder not found (parameter "
+                f"'{dom}_scene' = {scene!r}, data_dir = {data_dir})"
+            )
         out[dom] = {s: read_cambridge(root / f"dataset_{s}.txt") for s in ("train", "test")}
     return out
 
@@ -50,8 +52,9 @@ def subset(split, idx):
     from perceptlab.camera_pose.formats import CambridgeSplit
 
     idx = np.asarray(idx, int)
-    return CambridgeSplit(split.root, split.split, [split.images[i] for i in idx],
-                          split.xyz[idx], split.wpqr[idx])
+    return CambridgeSplit(
+        split.root, split.split, [split.images[i] for i in idx], split.xyz[idx], split.wpqr[idx]
+    )
 
 
 def choose(domains: dict, n_train_pool: dict, n_test: int, rng: np.random.Generator) -> dict:
@@ -63,7 +66,8 @@ def choose(domains: dict, n_train_pool: dict, n_test: int, rng: np.random.Genera
         for split, n in (("train", n_train_pool[dom]), ("test", n_test)):
             s = splits[split]
             if n > len(s):
-                raise ValueError(f"{dom} {split}: {n} images needed, {s.root} has {len(s)}; "
-                                 "lower 'scale'")
+                raise ValueError(
+                    f"{dom} {split}: {n} images needed, {s.root} has {len(s)}; lower 'scale'"
+                )
             out[dom][split] = subset(s, np.sort(rng.choice(len(s), size=n, replace=False)))
     return out

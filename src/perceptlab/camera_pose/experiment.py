@@ -27,15 +27,30 @@ DOMAINS = ("indoor", "outdoor")
 SET_RATIOS = {"set1": (1, 1), "set2": (3, 1), "set3": (1, 3)}  # indoor : outdoor (section 3.1)
 PAPER_TRAIN, PAPER_TEST_PER_DOMAIN = 2000, 578
 PAPER_TABLE1 = {  # minimum average RMSE of the combined-domain single model, Table 1
-    "set1": {"tanh+linear/4": 0.616, "tanh+linear/2": 0.655, "tanh+relu+linear/4": 0.474,
-             "tanh+relu+linear/2": 0.602},
-    "set2": {"tanh+linear/4": 0.675, "tanh+linear/2": 0.548, "tanh+relu+linear/4": 0.551,
-             "tanh+relu+linear/2": 0.697},
-    "set3": {"tanh+linear/4": 0.620, "tanh+linear/2": 0.684, "tanh+relu+linear/4": 0.495,
-             "tanh+relu+linear/2": 0.548},
+    "set1": {
+        "tanh+linear/4": 0.616,
+        "tanh+linear/2": 0.655,
+        "tanh+relu+linear/4": 0.474,
+        "tanh+relu+linear/2": 0.602,
+    },
+    "set2": {
+        "tanh+linear/4": 0.675,
+        "tanh+linear/2": 0.548,
+        "tanh+relu+linear/4": 0.551,
+        "tanh+relu+linear/2": 0.697,
+    },
+    "set3": {
+        "tanh+linear/4": 0.620,
+        "tanh+linear/2": 0.684,
+        "tanh+relu+linear/4": 0.495,
+        "tanh+relu+linear/2": 0.548,
+    },
 }
 PAPER_TABLE2 = {  # Table 2: combined-domain single model, ensemble Method A, Method B
-    "set1": (0.474, 0.495, 0.131), "set2": (0.548, 0.391, 0.137), "set3": (0.495, 0.686, 0.112)}
+    "set1": (0.474, 0.495, 0.131),
+    "set2": (0.548, 0.391, 0.137),
+    "set3": (0.495, 0.686, 0.112),
+}
 PAPER_REFERENCE_33 = 2.501  # Table 2, [33], set 1
 
 
@@ -61,10 +76,14 @@ def make_sets(n_indoor: int, n_outdoor: int, n_train: int, rng: np.random.Genera
     for name, ratio in SET_RATIOS.items():
         k_in, k_out = set_counts(n_train, ratio)
         if k_in > n_indoor or k_out > n_outdoor:
-            raise ValueError(f"{name} needs {k_in} indoor and {k_out} outdoor training images, "
-                             f"the pools hold {n_indoor} and {n_outdoor}; lower 'scale'")
-        out[name] = {"indoor": np.sort(perm["indoor"][:k_in]),
-                     "outdoor": np.sort(perm["outdoor"][:k_out])}
+            raise ValueError(
+                f"{name} needs {k_in} indoor and {k_out} outdoor training images, "
+                f"the pools hold {n_indoor} and {n_outdoor}; lower 'scale'"
+            )
+        out[name] = {
+            "indoor": np.sort(perm["indoor"][:k_in]),
+            "outdoor": np.sort(perm["outdoor"][:k_out]),
+        }
     return out
 
 
@@ -113,13 +132,27 @@ def _pose_loss(model, batch, device):
 def predict(model, X, batch: int = 1024) -> np.ndarray:
     model.eval()
     with torch.no_grad():
-        return np.concatenate([model(torch.as_tensor(X[i:i + batch])).numpy()
-                               for i in range(0, len(X), batch)])
+        return np.concatenate(
+            [model(torch.as_tensor(X[i : i + batch])).numpy() for i in range(0, len(X), batch)]
+        )
 
 
-def train_regressor(model, X, y, X_val, y_val, *, epochs: int, batch_size: int, optimizer: str,
-                    seed: int = 0, lr=None, checkpoint_dir=None, progress: bool = False,
-                    desc: str = "train"):
+def train_regressor(
+    model,
+    X,
+    y,
+    X_val,
+    y_val,
+    *,
+    epochs: int,
+    batch_size: int,
+    optimizer: str,
+    seed: int = 0,
+    lr=None,
+    checkpoint_dir=None,
+    progress: bool = False,
+    desc: str = "train",
+):
     """Fit ``model`` on (X, y) with the MSE of rotation plus that of translation.
 
     The epoch kept is the one with the lowest validation Eq. 1 average RMSE. Returns the
@@ -127,18 +160,28 @@ def train_regressor(model, X, y, X_val, y_val, *, epochs: int, batch_size: int, 
     """
     X, y = torch.as_tensor(X, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
     gen = torch.Generator().manual_seed(seed)
-    loader = torch.utils.data.DataLoader(torch.utils.data.TensorDataset(X, y),
-                                         batch_size=batch_size, shuffle=True, generator=gen)
+    loader = torch.utils.data.DataLoader(
+        torch.utils.data.TensorDataset(X, y), batch_size=batch_size, shuffle=True, generator=gen
+    )
     Xv, yv = np.asarray(X_val, np.float32), np.asarray(y_val)
 
     def evaluate(m, _loader, _device):
         p = predict(m, Xv)
         return {"val_rmse": pose_rmse_eq1(yv[:, :4], p[:, :4], yv[:, 4:], p[:, 4:])["average_rmse"]}
 
-    return fit(model, loader, loss_fn=_pose_loss, optimizer=make_optimizer(optimizer,
-               model.parameters(), lr), epochs=epochs, evaluate=evaluate,
-               select=("val_rmse", "min"), checkpoint_dir=checkpoint_dir, seed=seed,
-               progress=progress, desc=desc)
+    return fit(
+        model,
+        loader,
+        loss_fn=_pose_loss,
+        optimizer=make_optimizer(optimizer, model.parameters(), lr),
+        epochs=epochs,
+        evaluate=evaluate,
+        select=("val_rmse", "min"),
+        checkpoint_dir=checkpoint_dir,
+        seed=seed,
+        progress=progress,
+        desc=desc,
+    )
 
 
 def physical_errors(y, y_hat) -> tuple[np.ndarray, np.ndarray]:
@@ -151,8 +194,11 @@ def physical_rmse(y, y_hat) -> dict:
     """Eq. 1 in physical units: RMSE of the 4 quaternion components as predicted (unitless),
     of the 3 camera-centre coordinates (metres), and their mean (mixed units: a summary)."""
     eq1 = pose_rmse_eq1(y[:, :4], y_hat[:, :4], y[:, 4:], y_hat[:, 4:])
-    return {"rotation_rmse": eq1["rotation_rmse"], "translation_rmse_m": eq1["translation_rmse"],
-            "average_rmse": eq1["average_rmse"]}
+    return {
+        "rotation_rmse": eq1["rotation_rmse"],
+        "translation_rmse_m": eq1["translation_rmse"],
+        "average_rmse": eq1["average_rmse"],
+    }
 
 
 def score(y_std, y_hat_std, y, y_hat, domains, locations) -> dict:
@@ -160,15 +206,22 @@ def score(y_std, y_hat_std, y, y_hat, domains, locations) -> dict:
     overall and per domain), and median errors per domain and per location."""
     eq1 = pose_rmse_eq1(y_std[:, :4], y_hat_std[:, :4], y_std[:, 4:], y_hat_std[:, 4:])
     terr, rerr = physical_errors(y, y_hat)
-    out = {"rmse": eq1["average_rmse"], "rotation_rmse": eq1["rotation_rmse"],
-           "translation_rmse": eq1["translation_rmse"], "physical": physical_rmse(y, y_hat),
-           "domains": {}, "locations": {}}
+    out = {
+        "rmse": eq1["average_rmse"],
+        "rotation_rmse": eq1["rotation_rmse"],
+        "translation_rmse": eq1["translation_rmse"],
+        "physical": physical_rmse(y, y_hat),
+        "domains": {},
+        "locations": {},
+    }
     for key, labels in (("domains", np.asarray(domains)), ("locations", np.asarray(locations))):
         for lab in dict.fromkeys(labels.tolist()):
             m = labels == lab
-            out[key][lab] = {"median_translation_error_m": float(np.median(terr[m])),
-                             "median_rotation_error_deg": float(np.median(rerr[m])),
-                             "n": int(m.sum())}
+            out[key][lab] = {
+                "median_translation_error_m": float(np.median(terr[m])),
+                "median_rotation_error_deg": float(np.median(rerr[m])),
+                "n": int(m.sum()),
+            }
             if key == "domains":
                 out[key][lab]["physical"] = physical_rmse(y[m], y_hat[m])
     out["errors"] = {"translation_m": terr, "rotation_deg": rerr}

@@ -42,8 +42,9 @@ class VGG19FC7(torch.nn.Module):
         else:  # built on the meta device: no time spent on a random init that is overwritten
             with torch.device("meta"):
                 net = torchvision.models.vgg19(weights=None)
-            net.load_state_dict(torch.load(weights_path, map_location="cpu", weights_only=True),
-                                assign=True)
+            net.load_state_dict(
+                torch.load(weights_path, map_location="cpu", weights_only=True), assign=True
+            )
         self.features, self.avgpool = net.features, net.avgpool
         self.fc7 = net.classifier[:5]
         self.eval()
@@ -84,8 +85,16 @@ def cache_key(paths, weights: str, size: int) -> str:
     return h.hexdigest()[:20]
 
 
-def extract_fc7(paths, *, size: int = 224, weights_path=None, seed: int = 0, batch_size: int = 16,
-                cache_dir=None, progress: bool = False) -> tuple[np.ndarray, dict]:
+def extract_fc7(
+    paths,
+    *,
+    size: int = 224,
+    weights_path=None,
+    seed: int = 0,
+    batch_size: int = 16,
+    cache_dir=None,
+    progress: bool = False,
+) -> tuple[np.ndarray, dict]:
     """fc7 features (N, 4096) float32 of the images at ``paths``, and an info dict.
 
     With ``cache_dir`` the result is stored as ``vgg19_fc7_<key>.npy`` where the key hashes
@@ -93,14 +102,28 @@ def extract_fc7(paths, *, size: int = 224, weights_path=None, seed: int = 0, bat
     same inputs reads it back instead of running the network. info: ``weights``, ``size``,
     ``cached`` (bool), ``key``.
     """
-    (feats, info), = extract_fc7_lists([paths], size=size, weights_path=weights_path, seed=seed,
-                                       batch_size=batch_size, cache_dir=cache_dir,
-                                       progress=progress)
+    ((feats, info),) = extract_fc7_lists(
+        [paths],
+        size=size,
+        weights_path=weights_path,
+        seed=seed,
+        batch_size=batch_size,
+        cache_dir=cache_dir,
+        progress=progress,
+    )
     return feats, info
 
 
-def extract_fc7_lists(lists, *, size: int = 224, weights_path=None, seed: int = 0,
-                      batch_size: int = 16, cache_dir=None, progress: bool = False) -> list:
+def extract_fc7_lists(
+    lists,
+    *,
+    size: int = 224,
+    weights_path=None,
+    seed: int = 0,
+    batch_size: int = 16,
+    cache_dir=None,
+    progress: bool = False,
+) -> list:
     """:func:`extract_fc7` for several image lists: ``[(feats, info), ...]`` in order.
 
     Each list has its own cache file; the network (143 M parameters, seconds to build) is
@@ -129,9 +152,10 @@ def extract_fc7_lists(lists, *, size: int = 224, weights_path=None, seed: int = 
             feats = np.empty((len(paths), 4096), np.float32)
             with torch.inference_mode():
                 for i in range(0, len(paths), batch_size):
-                    feats[i:i + batch_size] = net(load_images(paths[i:i + batch_size],
-                                                              size)).numpy()
-                    bar.update(len(paths[i:i + batch_size]))
+                    feats[i : i + batch_size] = net(
+                        load_images(paths[i : i + batch_size], size)
+                    ).numpy()
+                    bar.update(len(paths[i : i + batch_size]))
             if file is not None:
                 save_with(file, lambda p, f=feats: np.save(p, f))
             out[j][0] = feats

@@ -85,8 +85,9 @@ def read_cambridge(path, check_images: bool = True) -> CambridgeSplit:
         if not cols:
             continue
         if len(cols) != 8:
-            raise FormatError(f"{path}:{no}: expected 8 columns (ImageFile X Y Z W P Q R), "
-                              f"got {len(cols)}")
+            raise FormatError(
+                f"{path}:{no}: expected 8 columns (ImageFile X Y Z W P Q R), got {len(cols)}"
+            )
         try:
             vals = np.array([float(c) for c in cols[1:]])
         except ValueError:
@@ -111,8 +112,9 @@ def write_cambridge(path, images, xyz, wpqr) -> Path:
     xyz, wpqr = np.asarray(xyz, float), np.asarray(wpqr, float)
     if len(images) != len(xyz) or len(xyz) != len(wpqr):
         raise ValueError(f"{len(images)} images but {len(xyz)} positions, {len(wpqr)} quaternions")
-    rows = [f"{im} " + " ".join(f"{v:.6f}" for v in (*p, *q))
-            for im, p, q in zip(images, xyz, wpqr)]
+    rows = [
+        f"{im} " + " ".join(f"{v:.6f}" for v in (*p, *q)) for im, p, q in zip(images, xyz, wpqr)
+    ]
     return write_text(path, "\n".join([*CAMBRIDGE_HEADER, *rows]) + "\n")
 
 
@@ -164,26 +166,39 @@ def read_panoptic_calibration(path) -> list[PanopticCamera]:
         except (TypeError, ValueError):
             raise FormatError(f"{where} ({c['name']}): non-numeric K, R, t or distCoef") from None
         if K.shape != (3, 3) or R.shape != (3, 3) or t.shape != (3,):
-            raise FormatError(f"{where} ({c['name']}): K and R must be 3x3 and t 3x1, got "
-                              f"{K.shape}, {R.shape}, {t.shape}")
+            raise FormatError(
+                f"{where} ({c['name']}): K and R must be 3x3 and t 3x1, got "
+                f"{K.shape}, {R.shape}, {t.shape}"
+            )
         if abs(np.linalg.det(R) - 1) > 1e-3:
-            raise FormatError(f"{where} ({c['name']}): R is not a rotation "
-                              f"(det {np.linalg.det(R):.4f})")
+            raise FormatError(
+                f"{where} ({c['name']}): R is not a rotation (det {np.linalg.det(R):.4f})"
+            )
         cams.append(PanopticCamera(str(c["name"]), int(c["panel"]), int(c["node"]), K, d, R, t))
     if not cams:
         raise FormatError(f"{path}:{_line_of(text, 'cameras')}: empty 'cameras' list")
     return cams
 
 
-def write_panoptic_calibration(path, cameras: list[PanopticCamera], width: int, height: int,
-                               cam_type: str = "vga") -> Path:
+def write_panoptic_calibration(
+    path, cameras: list[PanopticCamera], width: int, height: int, cam_type: str = "vga"
+) -> Path:
     """Write cameras in the Panoptic layout (one field per line, so errors can name lines)."""
     out = []
     for c in cameras:
-        out.append({"name": c.name, "type": cam_type, "resolution": [width, height],
-                    "panel": c.panel, "node": c.node, "K": c.K.tolist(),
-                    "distCoef": c.dist_coef.tolist(), "R": c.R.tolist(),
-                    "t": [[float(v)] for v in c.t]})
+        out.append(
+            {
+                "name": c.name,
+                "type": cam_type,
+                "resolution": [width, height],
+                "panel": c.panel,
+                "node": c.node,
+                "K": c.K.tolist(),
+                "distCoef": c.dist_coef.tolist(),
+                "R": c.R.tolist(),
+                "t": [[float(v)] for v in c.t],
+            }
+        )
     text = json.dumps({"calibDataSource": "perceptlab Dome twin", "cameras": out}, indent=1)
     return write_text(path, text + "\n")
 

@@ -31,8 +31,10 @@ class LSA:
         if X.ndim != 2:
             raise ValueError(f"X must be (N, D), got {X.shape}")
         if self.n_components > min(X.shape):
-            raise ValueError(f"n_components={self.n_components} exceeds min(N, D)={min(X.shape)}"
-                             " of the training features; lower it")
+            raise ValueError(
+                f"n_components={self.n_components} exceeds min(N, D)={min(X.shape)}"
+                " of the training features; lower it"
+            )
         _, s, vt = np.linalg.svd(X, full_matrices=False)
         # sign convention: the largest-magnitude loading of each component is positive
         signs = np.sign(vt[np.arange(len(vt)), np.argmax(np.abs(vt), axis=1)])

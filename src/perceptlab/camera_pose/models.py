@@ -58,8 +58,13 @@ class ConvTrunk(nn.Module):
     padding keeps small grids alive; ``ceil_mode`` pooling never drops a row or column.
     """
 
-    def __init__(self, grid: tuple[int, int], filters=(128, 32, 32, 16), filter_size=(2, 2),
-                 in_channels: int = 1):
+    def __init__(
+        self,
+        grid: tuple[int, int],
+        filters=(128, 32, 32, 16),
+        filter_size=(2, 2),
+        in_channels: int = 1,
+    ):
         super().__init__()
         if len(filters) != 4:
             raise ValueError(f"filters must list 4 counts, got {filters}")
@@ -73,8 +78,9 @@ class ConvTrunk(nn.Module):
                 layers.append(nn.MaxPool2d(2, ceil_mode=True))
         self.net = nn.Sequential(*layers, nn.Flatten())
         h, w = grid
-        self.out_features = filters[3] * math.ceil(math.ceil(h / 2) / 2) * math.ceil(
-            math.ceil(w / 2) / 2)
+        self.out_features = (
+            filters[3] * math.ceil(math.ceil(h / 2) / 2) * math.ceil(math.ceil(w / 2) / 2)
+        )
 
     def forward(self, x):
         return self.net(x)
@@ -83,8 +89,15 @@ class ConvTrunk(nn.Module):
 class PoseCNN(nn.Module):
     """One CNN of the combined-domain model (Figure 1): grid -> ``out`` pose parameters."""
 
-    def __init__(self, grid, out: int, filters=(128, 32, 32, 16), filter_size=(2, 2),
-                 activation: str = "tanh+relu+linear", n_dense: int = 4):
+    def __init__(
+        self,
+        grid,
+        out: int,
+        filters=(128, 32, 32, 16),
+        filter_size=(2, 2),
+        activation: str = "tanh+relu+linear",
+        n_dense: int = 4,
+    ):
         super().__init__()
         if n_dense not in (2, 4):
             raise ValueError(f"n_dense must be 2 or 4, got {n_dense}")
@@ -105,8 +118,15 @@ class CombinedDomainModel(nn.Module):
     the sum of their MSEs is the same as training them apart: their gradients never mix.
     """
 
-    def __init__(self, grid, rot_filters=(128, 32, 32, 16), trans_filters=(128, 16, 64, 16),
-                 filter_size=(2, 2), activation: str = "tanh+relu+linear", n_dense: int = 4):
+    def __init__(
+        self,
+        grid,
+        rot_filters=(128, 32, 32, 16),
+        trans_filters=(128, 16, 64, 16),
+        filter_size=(2, 2),
+        activation: str = "tanh+relu+linear",
+        n_dense: int = 4,
+    ):
         super().__init__()
         self.rotation = PoseCNN(grid, 4, rot_filters, filter_size, activation, n_dense)
         self.translation = PoseCNN(grid, 3, trans_filters, filter_size, activation, n_dense)
@@ -124,8 +144,14 @@ class DomainSpecificAgent(nn.Module):
     the 128 values are the two 64-unit layers (what Method B hands on).
     """
 
-    def __init__(self, grid, filters=(64, 128, 128, 128), filter_size=(2, 2),
-                 activation: str = "tanh+linear", n_dense: int = 4):
+    def __init__(
+        self,
+        grid,
+        filters=(64, 128, 128, 128),
+        filter_size=(2, 2),
+        activation: str = "tanh+linear",
+        n_dense: int = 4,
+    ):
         super().__init__()
         if n_dense not in (2, 4):
             raise ValueError(f"n_dense must be 2 or 4, got {n_dense}")
@@ -154,16 +180,27 @@ class DomainRelationshipAgent(nn.Module):
     away, before the dense layers.
     """
 
-    def __init__(self, n_agents: int, length: int, filters=(32, 32), filter_size=(2, 2),
-                 activation: str = "tanh+linear", hidden=(128, 64)):
+    def __init__(
+        self,
+        n_agents: int,
+        length: int,
+        filters=(32, 32),
+        filter_size=(2, 2),
+        activation: str = "tanh+linear",
+        hidden=(128, 64),
+    ):
         super().__init__()
         self.shape = (n_agents, length)
         c1, c2 = filters
         self.conv = nn.Sequential(
-            *_same_conv(1, c1, filter_size), nn.Tanh(),
+            *_same_conv(1, c1, filter_size),
+            nn.Tanh(),
             nn.MaxPool2d((1, 2), ceil_mode=True),
-            *_same_conv(c1, c2, filter_size), nn.Tanh(),
-            nn.MaxPool2d((1, 2), ceil_mode=True), nn.Flatten())
+            *_same_conv(c1, c2, filter_size),
+            nn.Tanh(),
+            nn.MaxPool2d((1, 2), ceil_mode=True),
+            nn.Flatten(),
+        )
         flat = c2 * n_agents * math.ceil(math.ceil(length / 2) / 2)
         self.hidden = _dense((flat, *hidden), activation)
         self.out = nn.Linear(hidden[-1], 7)

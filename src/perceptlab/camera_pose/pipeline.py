@@ -47,10 +47,29 @@ def _standardise(train, *others):
     return [((a - mu) / sd).astype(np.float32) for a in (train, *others)]
 
 
-def run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, *, n_components: int,
-            combined_sweep, agent_sweep, relation_cfg: dict, train_cfg: dict, seed: int = 0,
-            val_frac: float = 0.15, checkpoint_root=None, data_tag: str = "",
-            progress: bool = False, threads: int | None = 1, stacking: str = "in_sample") -> dict:
+def run_set(
+    name,
+    F_tr,
+    y_tr,
+    d_tr,
+    F_te,
+    y_te,
+    d_te,
+    loc_te,
+    *,
+    n_components: int,
+    combined_sweep,
+    agent_sweep,
+    relation_cfg: dict,
+    train_cfg: dict,
+    seed: int = 0,
+    val_frac: float = 0.15,
+    checkpoint_root=None,
+    data_tag: str = "",
+    progress: bool = False,
+    threads: int | None = 1,
+    stacking: str = "in_sample",
+) -> dict:
     """Train and score every model of one training set.
 
     F_* (N, 4096) fc7 features, y_* (N, 7) physical pose targets, d_* (N,) domain labels
@@ -64,14 +83,50 @@ def run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, *, n_components: i
     scores (see :func:`experiment.score`) and the best model's name.
     """
     with torch_threads(threads):
-        return _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components,
-                        combined_sweep, agent_sweep, relation_cfg, train_cfg, seed, val_frac,
-                        checkpoint_root, data_tag, progress, stacking)
+        return _run_set(
+            name,
+            F_tr,
+            y_tr,
+            d_tr,
+            F_te,
+            y_te,
+            d_te,
+            loc_te,
+            n_components,
+            combined_sweep,
+            agent_sweep,
+            relation_cfg,
+            train_cfg,
+            seed,
+            val_frac,
+            checkpoint_root,
+            data_tag,
+            progress,
+            stacking,
+        )
 
 
-def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, combined_sweep,
-             agent_sweep, relation_cfg, train_cfg, seed, val_frac, checkpoint_root, data_tag,
-             progress, stacking):
+def _run_set(
+    name,
+    F_tr,
+    y_tr,
+    d_tr,
+    F_te,
+    y_te,
+    d_te,
+    loc_te,
+    n_components,
+    combined_sweep,
+    agent_sweep,
+    relation_cfg,
+    train_cfg,
+    seed,
+    val_frac,
+    checkpoint_root,
+    data_tag,
+    progress,
+    stacking,
+):
     if stacking not in ("in_sample", "holdout"):
         raise ValueError(f"stacking must be 'in_sample' or 'holdout', got {stacking!r}")
     d_tr, d_te = np.asarray(d_tr), np.asarray(d_te)
@@ -96,27 +151,49 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
         torch.manual_seed(seed)  # the initial weights depend on the seed only
         model = model_cls(*args, **cfg)
         cdir = ckpt(checkpoint_root, name, f"{label}_{config_tag(**tag, label=label, **cfg)}")
-        return train_regressor(model, X, y, Xv, yv, seed=seed, checkpoint_dir=cdir,
-                               progress=progress, desc=f"{name} {label}", **train_cfg)
+        return train_regressor(
+            model,
+            X,
+            y,
+            Xv,
+            yv,
+            seed=seed,
+            checkpoint_dir=cdir,
+            progress=progress,
+            desc=f"{name} {label}",
+            **train_cfg,
+        )
 
     def scored(pred_std):
         return score(s_te, pred_std, y_te, scaler.inverse(pred_std), d_te, loc_te)
 
-    res = {"lsa": lsa, "grid": grid, "n_train": int(len(y_tr)), "n_val": int(val.sum()),
-           "stacking": stacking,
-           "combined": [], "agents": {}}
+    res = {
+        "lsa": lsa,
+        "grid": grid,
+        "n_train": int(len(y_tr)),
+        "n_val": int(val.sum()),
+        "stacking": stacking,
+        "combined": [],
+        "agents": {},
+    }
     # --- yardsticks, not in the paper: the training mean (RMSE near 1 on standardised targets)
     # and a ridge regression on the same LSA vectors (a linear read-out of the features)
     ridge = RidgeCV(alphas=np.logspace(-2, 4, 13)).fit(X_fit, s_fit)
-    res["baselines"] = {"mean": scored(np.zeros_like(s_te))["rmse"],
-                        "ridge": scored(ridge.predict(X_te).astype(np.float32))["rmse"]}
+    res["baselines"] = {
+        "mean": scored(np.zeros_like(s_te))["rmse"],
+        "ridge": scored(ridge.predict(X_te).astype(np.float32))["rmse"],
+    }
     # --- combined-domain single model (section 2.1.1), one run per configuration
     best_val = np.inf
     for cfg in combined_sweep:
         r = train(CombinedDomainModel, (grid,), X_fit, s_fit, X_val, s_val, "combined", cfg)
-        entry = {"config": cfg, "name": config_name(cfg),
-                 "val_rmse": r.history[r.best_epoch]["val_rmse"], "best_epoch": r.best_epoch,
-                 "score": scored(predict(r.model, X_te))}
+        entry = {
+            "config": cfg,
+            "name": config_name(cfg),
+            "val_rmse": r.history[r.best_epoch]["val_rmse"],
+            "best_epoch": r.best_epoch,
+            "score": scored(predict(r.model, X_te)),
+        }
         res["combined"].append(entry)
         if entry["val_rmse"] < best_val:
             best_val, res["single"] = entry["val_rmse"], entry
@@ -127,26 +204,51 @@ def _run_set(name, F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te, n_components, com
         dscale = TargetScaler().fit(y_tr[fit_][m_fit])
         best = None
         for cfg in agent_sweep:
-            r = train(DomainSpecificAgent, (grid,), X_fit[m_fit],
-                      dscale.transform(y_tr[fit_][m_fit]), X_val[m_val],
-                      dscale.transform(y_tr[val][m_val]), f"agent_{dom}", cfg)
+            r = train(
+                DomainSpecificAgent,
+                (grid,),
+                X_fit[m_fit],
+                dscale.transform(y_tr[fit_][m_fit]),
+                X_val[m_val],
+                dscale.transform(y_tr[val][m_val]),
+                f"agent_{dom}",
+                cfg,
+            )
             v = r.history[r.best_epoch]["val_rmse"]
             if best is None or v < best[0]:
                 best = (v, r.model, cfg)
         agents[dom] = best[1]
         res["agents"][dom] = {"config": best[2], "name": config_name(best[2]), "val_rmse": best[0]}
     # --- domain-relationship agent on Methods A and B
-    feats = {k: [_agent_features(agents[d], X) for d in DOMAINS]
-             for k, X in (("fit", X_fit[rel_rows]), ("val", X_val), ("test", X_te))}
-    for method, arrange, idx in (("ensemble_a", arrange_method_a, 0),
-                                 ("ensemble_b", arrange_method_b, 1)):
+    feats = {
+        k: [_agent_features(agents[d], X) for d in DOMAINS]
+        for k, X in (("fit", X_fit[rel_rows]), ("val", X_val), ("test", X_te))
+    }
+    for method, arrange, idx in (
+        ("ensemble_a", arrange_method_a, 0),
+        ("ensemble_b", arrange_method_b, 1),
+    ):
         A = [arrange([f[idx] for f in feats[k]]).numpy() for k in ("fit", "val", "test")]
         A_fit, A_val, A_te = _standardise(*A)
-        r = train(DomainRelationshipAgent, (len(DOMAINS), A_fit.shape[2]), A_fit,
-                  s_fit[rel_rows], A_val, s_val, method, relation_cfg)
-        res[method] = {"val_rmse": r.history[r.best_epoch]["val_rmse"],
-                       "best_epoch": r.best_epoch, "score": scored(predict(r.model, A_te))}
-    vals = {"single": res["single"]["val_rmse"], "ensemble_a": res["ensemble_a"]["val_rmse"],
-            "ensemble_b": res["ensemble_b"]["val_rmse"]}
+        r = train(
+            DomainRelationshipAgent,
+            (len(DOMAINS), A_fit.shape[2]),
+            A_fit,
+            s_fit[rel_rows],
+            A_val,
+            s_val,
+            method,
+            relation_cfg,
+        )
+        res[method] = {
+            "val_rmse": r.history[r.best_epoch]["val_rmse"],
+            "best_epoch": r.best_epoch,
+            "score": scored(predict(r.model, A_te)),
+        }
+    vals = {
+        "single": res["single"]["val_rmse"],
+        "ensemble_a": res["ensemble_a"]["val_rmse"],
+        "ensemble_b": res["ensemble_b"]["val_rmse"],
+    }
     res["best_model"] = min(vals, key=vals.get)
     return res

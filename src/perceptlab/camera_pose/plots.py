@@ -18,8 +18,9 @@ def sample_images(domains: dict, per_row: int = 6, scenes=("Dome", "Map")):
     locs = mp.locations()
     for loc in dict.fromkeys(locs):
         rows.append((loc, [p for p, lo in zip(mp.paths(), locs) if lo == loc][:per_row]))
-    fig, axes = plt.subplots(len(rows), per_row, figsize=(1.6 * per_row, 1.7 * len(rows)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(rows), per_row, figsize=(1.6 * per_row, 1.7 * len(rows)), squeeze=False
+    )
     for r, (label, paths) in enumerate(rows):
         for c in range(per_row):
             ax = axes[r, c]
@@ -42,8 +43,14 @@ def energy_curve(lsa, label: str = ""):
     ax.plot(n, e, lw=1.5, label="all energy")
     ax.plot(n, rest, lw=1.5, label="energy beyond component 1 (about the mean feature)")
     ax.axvline(k, color="C3", ls="--", lw=1)
-    ax.annotate(f"k = {k}: {e[k - 1]:.1%} / {rest[k - 1]:.1%}", (k, rest[k - 1]),
-                xytext=(8, -14), textcoords="offset points", fontsize=8, color="C3")
+    ax.annotate(
+        f"k = {k}: {e[k - 1]:.1%} / {rest[k - 1]:.1%}",
+        (k, rest[k - 1]),
+        xytext=(8, -14),
+        textcoords="offset points",
+        fontsize=8,
+        color="C3",
+    )
     ax.legend(fontsize=7, loc="lower right")
     ax.set_xscale("log")
     ax.set_xlabel("number of LSA components")
@@ -64,15 +71,36 @@ def rmse_by_set(results: dict, paper: dict):
         theirs = [paper[s][j] for s in sets]
         x = np.arange(len(sets)) + (j - 1) * 2.2 * w
         ax.bar(x - w / 2, ours, w, color=f"C{j}", label=f"{MODEL_NAMES[m]} (ours)")
-        ax.bar(x + w / 2, theirs, w, color=f"C{j}", alpha=0.35, hatch="//",
-               label=f"{MODEL_NAMES[m]} (paper)")
+        ax.bar(
+            x + w / 2,
+            theirs,
+            w,
+            color=f"C{j}",
+            alpha=0.35,
+            hatch="//",
+            label=f"{MODEL_NAMES[m]} (paper)",
+        )
     for i, s in enumerate(sets):  # the yardsticks: training-mean predictor, ridge read-out
         if "baselines" in results[s]:
             b = results[s]["baselines"]
-            ax.hlines(b["mean"], i - 0.45, i + 0.45, colors="k", linestyles="--", lw=1,
-                      label="training-mean predictor" if i == 0 else None)
-            ax.hlines(b["ridge"], i - 0.45, i + 0.45, colors="0.4", linestyles=":", lw=1.2,
-                      label="ridge on LSA vectors" if i == 0 else None)
+            ax.hlines(
+                b["mean"],
+                i - 0.45,
+                i + 0.45,
+                colors="k",
+                linestyles="--",
+                lw=1,
+                label="training-mean predictor" if i == 0 else None,
+            )
+            ax.hlines(
+                b["ridge"],
+                i - 0.45,
+                i + 0.45,
+                colors="0.4",
+                linestyles=":",
+                lw=1.2,
+                label="ridge on LSA vectors" if i == 0 else None,
+            )
     ax.set_xticks(np.arange(len(sets)), [s.replace("set", "Set ") for s in sets])
     ax.set_ylabel("average RMSE (Eq. 1)")
     ax.legend(fontsize=6, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.12))
@@ -87,8 +115,12 @@ def cumulative_errors(by_location: dict, title: str = ""):
     for loc, (t, r) in by_location.items():
         for ax, e in zip(axes, (t, r)):
             e = np.sort(e)
-            ax.step(e, np.arange(1, len(e) + 1) / len(e), where="post",
-                    label=f"{loc} (median {np.median(e):.2f})")
+            ax.step(
+                e,
+                np.arange(1, len(e) + 1) / len(e),
+                where="post",
+                label=f"{loc} (median {np.median(e):.2f})",
+            )
     axes[0].set_xlabel("translation error (m)")
     axes[1].set_xlabel("rotation error (deg)")
     for ax in axes:

@@ -39,8 +39,12 @@ from perceptlab.sim import textures as tx
 from perceptlab.sim.body import BodyPose, BodyShape, body_joints, body_primitives
 
 MAP_LOCATIONS = ("nadir_square", "stadthaus", "rathaus", "obelisk_square")
-MAP_CENTRES = {"nadir_square": (0.0, 0.0), "stadthaus": (400.0, 0.0),
-               "rathaus": (0.0, 400.0), "obelisk_square": (400.0, 400.0)}
+MAP_CENTRES = {
+    "nadir_square": (0.0, 0.0),
+    "stadthaus": (400.0, 0.0),
+    "rathaus": (0.0, 400.0),
+    "obelisk_square": (400.0, 400.0),
+}
 SKY = (150, 185, 225)
 
 
@@ -53,8 +57,9 @@ def _save_png(path: Path, rgb: np.ndarray) -> None:
 # --------------------------------------------------------------------------- Dome
 
 
-def dome_cameras(n_panels: int, n_nodes: int, size: int, rng: np.random.Generator,
-                 radius: float = 2.8) -> list[PanopticCamera]:
+def dome_cameras(
+    n_panels: int, n_nodes: int, size: int, rng: np.random.Generator, radius: float = 2.8
+) -> list[PanopticCamera]:
     """Fixed cameras of the dome: panel = azimuth sector, node = place within the panel.
 
     Nodes climb in elevation (5-60 degrees) and spread in azimuth across the panel; each
@@ -67,31 +72,61 @@ def dome_cameras(n_panels: int, n_nodes: int, size: int, rng: np.random.Generato
         for n in range(n_nodes):
             az = 2 * np.pi * (p + (n + 0.5) / n_nodes) / n_panels
             el = np.deg2rad(5 + 55 * ((n * 7) % n_nodes) / max(n_nodes - 1, 1))
-            eye = radius * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az),
-                                     0.0]) + [0, 0, 0.3 + radius * np.sin(el)]
+            eye = radius * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), 0.0]) + [
+                0,
+                0,
+                0.3 + radius * np.sin(el),
+            ]
             target = np.array([*rng.uniform(-0.4, 0.4, 2), rng.uniform(0.6, 1.3)])
             T_wc = look_at(eye, target)
             roll = rng.normal(0, np.deg2rad(4))
             c, s = np.cos(roll), np.sin(roll)
             T_wc[:3, :3] = T_wc[:3, :3] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
             T_cw = se3_inverse(T_wc)
-            out.append(PanopticCamera(f"{p + 1:02d}_{n + 1:02d}", p + 1, n + 1, cam.K.copy(),
-                                      np.zeros(5), T_cw[:3, :3], T_cw[:3, 3] * 100.0))
+            out.append(
+                PanopticCamera(
+                    f"{p + 1:02d}_{n + 1:02d}",
+                    p + 1,
+                    n + 1,
+                    cam.K.copy(),
+                    np.zeros(5),
+                    T_cw[:3, :3],
+                    T_cw[:3, 3] * 100.0,
+                )
+            )
     return out
 
 
 def dome_static(rng: np.random.Generator, n_walls: int = 12, radius: float = 3.4) -> list:
     """Floor and a ring of dome panels, each with its own texture (so views differ)."""
-    prims = [Rectangle((0, 0, 0), (1, 0, 0), (0, 1, 0), (2 * radius, 2 * radius),
-                       tx.value_noise(rng, size_m=(1.5, 1.5),
-                                      colors=((60, 55, 50), (170, 160, 140))),
-                       2, 1)]
-    makers = [lambda: tx.poster(rng, size_m=(1.2, 1.2)), lambda: tx.bricks(rng, size_m=(1.0, 1.0)),
-              lambda: tx.stripes(int(rng.integers(3, 8)), tuple(rng.integers(0, 255, 3)),
-                                 (230, 230, 230), size_m=(1.0, 1.0),
-                                 vertical=bool(rng.random() < .5)),
-              lambda: tx.checker(int(rng.integers(3, 7)), tuple(rng.integers(0, 120, 3)),
-                                 tuple(rng.integers(140, 255, 3)), size_m=(1.4, 1.4))]
+    prims = [
+        Rectangle(
+            (0, 0, 0),
+            (1, 0, 0),
+            (0, 1, 0),
+            (2 * radius, 2 * radius),
+            tx.value_noise(rng, size_m=(1.5, 1.5), colors=((60, 55, 50), (170, 160, 140))),
+            2,
+            1,
+        )
+    ]
+    makers = [
+        lambda: tx.poster(rng, size_m=(1.2, 1.2)),
+        lambda: tx.bricks(rng, size_m=(1.0, 1.0)),
+        lambda: tx.stripes(
+            int(rng.integers(3, 8)),
+            tuple(rng.integers(0, 255, 3)),
+            (230, 230, 230),
+            size_m=(1.0, 1.0),
+            vertical=bool(rng.random() < 0.5),
+        ),
+        lambda: tx.checker(
+            int(rng.integers(3, 7)),
+            tuple(rng.integers(0, 120, 3)),
+            tuple(rng.integers(140, 255, 3)),
+            size_m=(1.4, 1.4),
+        ),
+    ]
     side = 2 * radius * np.tan(np.pi / n_walls) + 0.05
     for k in range(n_walls):
         a = 2 * np.pi * (k + 0.5) / n_walls
@@ -100,8 +135,9 @@ def dome_static(rng: np.random.Generator, n_walls: int = 12, radius: float = 3.4
         prims.append(Rectangle(c, u, (0, 0, 1), (side, 4.4), makers[k % 4](), 1, 2 + k))
     for k, (x, y) in enumerate([(1.3, -0.9), (-1.2, 1.1), (-0.8, -1.4)]):
         s = rng.uniform(0.3, 0.7, 3)
-        prims.append(Box((x, y, s[2] / 2), s, np.eye(3), tx.random_texture(rng, (0.4, 0.4)),
-                         3, 20 + k))
+        prims.append(
+            Box((x, y, s[2] / 2), s, np.eye(3), tx.random_texture(rng, (0.4, 0.4)), 3, 20 + k)
+        )
     return prims
 
 
@@ -110,18 +146,30 @@ def dome_people(rng: np.random.Generator, n: int = 2) -> list:
     prims = []
     for i in range(n):
         shape = BodyShape(height=rng.uniform(1.55, 1.9))
-        pose = BodyPose(position=tuple(rng.uniform(-0.8, 0.8, 2)), yaw=rng.uniform(0, 2 * np.pi),
-                        torso_pitch=rng.uniform(0, 0.4),
-                        shoulder_flex=tuple(rng.uniform(-0.5, 2.0, 2)),
-                        elbow_flex=tuple(rng.uniform(0, 1.5, 2)),
-                        hip_flex=tuple(rng.uniform(-0.3, 0.5, 2)))
+        pose = BodyPose(
+            position=tuple(rng.uniform(-0.8, 0.8, 2)),
+            yaw=rng.uniform(0, 2 * np.pi),
+            torso_pitch=rng.uniform(0, 0.4),
+            shoulder_flex=tuple(rng.uniform(-0.5, 2.0, 2)),
+            elbow_flex=tuple(rng.uniform(0, 1.5, 2)),
+            hip_flex=tuple(rng.uniform(-0.3, 0.5, 2)),
+        )
         color = tuple(int(v) for v in rng.integers(40, 230, 3))
         prims += body_primitives(body_joints(shape, pose), shape, 4, 40 + i, color)
     return prims
 
 
-def write_dome(out: Path, n_train: int, n_test: int, size: int, seed: int = 0,
-               n_panels: int = 20, n_nodes: int = 24, per_frame: int = 12, progress=False) -> None:
+def write_dome(
+    out: Path,
+    n_train: int,
+    n_test: int,
+    size: int,
+    seed: int = 0,
+    n_panels: int = 20,
+    n_nodes: int = 24,
+    per_frame: int = 12,
+    progress=False,
+) -> None:
     """Render the Dome twin into ``out`` (calibration, images, Cambridge lists)."""
     from tqdm.auto import tqdm
 
@@ -141,8 +189,9 @@ def write_dome(out: Path, n_train: int, n_test: int, size: int, seed: int = 0,
                 c = cams[ci]
                 T_cw = np.eye(4)
                 T_cw[:3, :3], T_cw[:3, 3] = c.R, c.t / 100.0
-                img = render(prims, PinholeCamera(c.K, size, size), T_cw,
-                             background=(235, 235, 235)).rgb
+                img = render(
+                    prims, PinholeCamera(c.K, size, size), T_cw, background=(235, 235, 235)
+                ).rgb
                 rel = f"vgaImgs/{c.name}/{c.name}_{frame:08d}.png"
                 _save_png(out / rel, img)
                 lists[split].append(rel)
@@ -158,48 +207,94 @@ def write_dome(out: Path, n_train: int, n_test: int, size: int, seed: int = 0,
 
 def map_scene(rng: np.random.Generator) -> dict[str, list]:
     """Ground and buildings per location (each list also holds the shared base ground)."""
-    base = Rectangle((200, 200, -0.3), (1, 0, 0), (0, 1, 0), (1400, 1400),
-                     tx.value_noise(rng, size_m=(90, 90), colors=((70, 95, 55), (150, 160, 110))),
-                     2, 1)
+    base = Rectangle(
+        (200, 200, -0.3),
+        (1, 0, 0),
+        (0, 1, 0),
+        (1400, 1400),
+        tx.value_noise(rng, size_m=(90, 90), colors=((70, 95, 55), (150, 160, 110))),
+        2,
+        1,
+    )
     scenes = {}
     for li, loc in enumerate(MAP_LOCATIONS):
         cx, cy = MAP_CENTRES[loc]
         ground_tex = {
             "nadir_square": tx.checker(10, (120, 110, 100), (205, 195, 180), size_m=(30, 30)),
-            "stadthaus": tx.value_noise(rng, size_m=(40, 40),
-                                        colors=((80, 80, 85), (170, 170, 165))),
+            "stadthaus": tx.value_noise(
+                rng, size_m=(40, 40), colors=((80, 80, 85), (170, 170, 165))
+            ),
             "rathaus": tx.stripes(5, (140, 120, 90), (210, 200, 170), size_m=(25, 25)),
-            "obelisk_square": tx.value_noise(rng, size_m=(25, 25),
-                                             colors=((150, 140, 120), (235, 225, 200))),
+            "obelisk_square": tx.value_noise(
+                rng, size_m=(25, 25), colors=((150, 140, 120), (235, 225, 200))
+            ),
         }[loc]
-        prims = [base, Rectangle((cx, cy, 0), (1, 0, 0), (0, 1, 0), (260, 260), ground_tex,
-                                 2, 2 + li)]
+        prims = [
+            base,
+            Rectangle((cx, cy, 0), (1, 0, 0), (0, 1, 0), (260, 260), ground_tex, 2, 2 + li),
+        ]
         iid = 10 * (li + 1)
         if loc == "nadir_square":  # low kiosks and a fountain on a paved square
             for k in range(8):
                 x, y = cx + rng.uniform(-60, 60), cy + rng.uniform(-60, 60)
-                prims.append(Box((x, y, 1.5), (rng.uniform(4, 10), rng.uniform(4, 10), 3),
-                                 np.eye(3),
-                                 tx.random_texture(rng, (3, 3)), 3, iid + k))
+                prims.append(
+                    Box(
+                        (x, y, 1.5),
+                        (rng.uniform(4, 10), rng.uniform(4, 10), 3),
+                        np.eye(3),
+                        tx.random_texture(rng, (3, 3)),
+                        3,
+                        iid + k,
+                    )
+                )
             prims.append(Sphere((cx, cy, 0), 6.0, (90, 130, 190), 3, iid + 9))
         elif loc == "stadthaus":  # a long brick block in a U around a courtyard
             wings = [(0, 30, 90, 16), (-37, -5, 16, 60), (37, -5, 16, 60)]
             for k, (dx, dy, sx, sy) in enumerate(wings):
-                prims.append(Box((cx + dx, cy + dy, 9), (sx, sy, 18), np.eye(3),
-                                 tx.bricks(rng, size_m=(8, 8)), 3, iid + k))
+                prims.append(
+                    Box(
+                        (cx + dx, cy + dy, 9),
+                        (sx, sy, 18),
+                        np.eye(3),
+                        tx.bricks(rng, size_m=(8, 8)),
+                        3,
+                        iid + k,
+                    )
+                )
         elif loc == "rathaus":  # a hall and a tall striped tower
-            prims.append(Box((cx - 10, cy, 10), (60, 30, 20), np.eye(3),
-                             tx.poster(rng, size_m=(15, 15)), 3, iid))
-            prims.append(Box((cx + 28, cy + 5, 25), (10, 10, 50), np.eye(3),
-                             tx.stripes(4, (90, 60, 50), (220, 200, 170), size_m=(10, 10),
-                                        vertical=False),
-                             3, iid + 1))
+            prims.append(
+                Box(
+                    (cx - 10, cy, 10),
+                    (60, 30, 20),
+                    np.eye(3),
+                    tx.poster(rng, size_m=(15, 15)),
+                    3,
+                    iid,
+                )
+            )
+            prims.append(
+                Box(
+                    (cx + 28, cy + 5, 25),
+                    (10, 10, 50),
+                    np.eye(3),
+                    tx.stripes(4, (90, 60, 50), (220, 200, 170), size_m=(10, 10), vertical=False),
+                    3,
+                    iid + 1,
+                )
+            )
         else:  # obelisk on a square ringed by trees
             prims.append(Box((cx, cy, 14), (3, 3, 28), np.eye(3), tx.solid((110, 100, 90)), 3, iid))
             for k in range(10):
                 a = 2 * np.pi * k / 10
-                prims.append(Sphere((cx + 45 * np.cos(a), cy + 45 * np.sin(a), 5), 4.5,
-                                    (40, 110 + 10 * (k % 3), 40), 3, iid + 1 + k))
+                prims.append(
+                    Sphere(
+                        (cx + 45 * np.cos(a), cy + 45 * np.sin(a), 5),
+                        4.5,
+                        (40, 110 + 10 * (k % 3), 40),
+                        3,
+                        iid + 1 + k,
+                    )
+                )
         scenes[loc] = prims
     return scenes
 
@@ -221,8 +316,9 @@ def drone_pose(loc: str, rng: np.random.Generator) -> np.ndarray:
     return se3_inverse(T_wc)
 
 
-def write_map(out: Path, n_train: int, n_test: int, size: int, seed: int = 0,
-              progress=False) -> None:
+def write_map(
+    out: Path, n_train: int, n_test: int, size: int, seed: int = 0, progress=False
+) -> None:
     """Render the Map twin into ``out``: images per location and Cambridge lists."""
     from tqdm.auto import tqdm
 
@@ -247,15 +343,28 @@ def write_map(out: Path, n_train: int, n_test: int, size: int, seed: int = 0,
     test = set(rng.choice(n_total, size=n_test, replace=False).tolist())
     for split, keep in (("train", lambda i: i not in test), ("test", lambda i: i in test)):
         sel = [r for i, r in enumerate(rows) if keep(i)]
-        write_cambridge(out / f"dataset_{split}.txt", [r[0] for r in sel],
-                        [r[1] for r in sel], [r[2] for r in sel])
+        write_cambridge(
+            out / f"dataset_{split}.txt",
+            [r[0] for r in sel],
+            [r[1] for r in sel],
+            [r[2] for r in sel],
+        )
 
 
 # --------------------------------------------------------------------------- both
 
 
-def write_twins(out_dir, *, dome_train: int, dome_test: int, map_train: int, map_test: int,
-                size: int, seed: int = 0, progress: bool = False) -> Path:
+def write_twins(
+    out_dir,
+    *,
+    dome_train: int,
+    dome_test: int,
+    map_train: int,
+    map_test: int,
+    size: int,
+    seed: int = 0,
+    progress: bool = False,
+) -> Path:
     """Write ``out_dir/Dome`` and ``out_dir/Map`` (see the module docstring)."""
     out_dir = Path(out_dir)
     write_dome(out_dir / "Dome", dome_train, dome_test, size, seed, progress=progress)

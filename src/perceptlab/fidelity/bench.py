@@ -47,15 +47,20 @@ def run(quick: bool = False) -> dict:
     render_fps = _rate(lambda T: frames.append(render(prims, cam, se3_inverse(T))), fl.T_wc)
     grays = [cv2.cvtColor(f.rgb, cv2.COLOR_RGB2GRAY) for f in frames]
     vo = RGBDOdometry(cam.K)
-    vo_fps = _rate(lambda i: vo.track(grays[i], frames[i].depth, float(i) / cfg.fps),
-                   range(len(frames)))
+    vo_fps = _rate(
+        lambda i: vo.track(grays[i], frames[i].depth, float(i) / cfg.fps), range(len(frames))
+    )
     feat_ips = _rate(lambda f: image_features(f.rgb), frames)
     cold, warm = _memo_rates(frames)
-    return {"render_320x240_fps": round(render_fps, 1), "odometry_320x240_fps": round(vo_fps, 1),
-            "features_lbp_brisk_harris_320x240_images_per_s": round(feat_ips, 1),
-            "feature_memo_compute_images_per_s": round(cold, 1),
-            "feature_memo_hit_images_per_s": round(warm, 1),
-            "frames": len(frames), "primitives": len(prims)}
+    return {
+        "render_320x240_fps": round(render_fps, 1),
+        "odometry_320x240_fps": round(vo_fps, 1),
+        "features_lbp_brisk_harris_320x240_images_per_s": round(feat_ips, 1),
+        "feature_memo_compute_images_per_s": round(cold, 1),
+        "feature_memo_hit_images_per_s": round(warm, 1),
+        "frames": len(frames),
+        "primitives": len(prims),
+    }
 
 
 def _memo_rates(frames, repeats: int = 5) -> tuple[float, float]:

@@ -23,8 +23,14 @@ MEMO_NAME = "image_features.npz"
 # bump when image_features changes: a memo of another version is ignored and rewritten
 FEATURES_VERSION = 1
 
-__all__ = ["MEMO_NAME", "FEATURES_VERSION", "memo_path", "read_rgb", "memo_covers",
-           "image_features_of"]
+__all__ = [
+    "MEMO_NAME",
+    "FEATURES_VERSION",
+    "memo_path",
+    "read_rgb",
+    "memo_covers",
+    "image_features_of",
+]
 
 
 def memo_path(cache_root, flight: str) -> Path:
@@ -51,7 +57,8 @@ def _read_memo(path: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as z:
             if int(z["version"]) != FEATURES_VERSION or z["features"].shape[1:] != (
-                    len(FEATURE_NAMES),):
+                len(FEATURE_NAMES),
+            ):
                 return {}
             return dict(zip(z["keys"].tolist(), z["features"]))
     except (OSError, KeyError, ValueError):
@@ -64,9 +71,14 @@ def memo_covers(files: Sequence, memo) -> bool:
     return all(_key(f) in known for f in files)
 
 
-def image_features_of(files: Sequence, memo: Path | None = None, *,
-                      read: Callable[[int], np.ndarray] | None = None,
-                      progress: bool = False, desc: str = "features") -> np.ndarray:
+def image_features_of(
+    files: Sequence,
+    memo: Path | None = None,
+    *,
+    read: Callable[[int], np.ndarray] | None = None,
+    progress: bool = False,
+    desc: str = "features",
+) -> np.ndarray:
     """(M, 99) features of the image ``files``, taken from and added to ``memo``.
 
     ``read(j)`` returns image ``j`` as RGB (default :func:`read_rgb` of ``files[j]``; a
@@ -85,8 +97,12 @@ def image_features_of(files: Sequence, memo: Path | None = None, *,
         if memo is not None:
             names = sorted(known)
             with atomic_path(Path(memo)) as tmp:  # keeps the .npz suffix
-                np.savez(tmp, version=FEATURES_VERSION, keys=np.array(names),
-                         features=np.stack([known[k] for k in names]).astype(np.float64))
+                np.savez(
+                    tmp,
+                    version=FEATURES_VERSION,
+                    keys=np.array(names),
+                    features=np.stack([known[k] for k in names]).astype(np.float64),
+                )
     if not keys:
         return np.zeros((0, len(FEATURE_NAMES)))
     return np.stack([known[k] for k in keys]).astype(np.float64)

@@ -34,8 +34,9 @@ def _gray(img: np.ndarray) -> np.ndarray:
     if img.ndim == 3 and img.shape[2] == 3:
         img = cv2.cvtColor(img.astype(np.uint8), cv2.COLOR_RGB2GRAY)
     if img.ndim != 2 or img.dtype != np.uint8:
-        raise ValueError(f"expected an (H, W) uint8 grey or (H, W, 3) RGB image, got "
-                         f"{img.dtype} {img.shape}")
+        raise ValueError(
+            f"expected an (H, W) uint8 grey or (H, W, 3) RGB image, got {img.dtype} {img.shape}"
+        )
     if min(img.shape) < 8:
         raise ValueError(f"image too small for the features: {img.shape}")
     return img
@@ -71,14 +72,19 @@ def harris_response(img: np.ndarray, k: float = 0.04, filter_size: int = 5) -> n
     Ix = cv2.filter2D(g, -1, np.array([[-1.0, 0.0, 1.0]]), borderType=cv2.BORDER_REPLICATE)
     Iy = cv2.filter2D(g, -1, np.array([[-1.0], [0.0], [1.0]]), borderType=cv2.BORDER_REPLICATE)
     sigma = filter_size / 3.0
-    w = lambda a: cv2.GaussianBlur(a, (filter_size, filter_size), sigma,  # noqa: E731
-                                   borderType=cv2.BORDER_REPLICATE)
+
+    def w(a):
+        return cv2.GaussianBlur(
+            a, (filter_size, filter_size), sigma, borderType=cv2.BORDER_REPLICATE
+        )
+
     A, B, C = w(Ix * Ix), w(Iy * Iy), w(Ix * Iy)
     return A * B - C * C - k * (A + B) ** 2
 
 
-def harris_corners(img: np.ndarray, min_quality: float = 0.01, k: float = 0.04,
-                   filter_size: int = 5):
+def harris_corners(
+    img: np.ndarray, min_quality: float = 0.01, k: float = 0.04, filter_size: int = 5
+):
     """Corner locations (N, 2) as (x, y) px and their responses (N,), strongest first.
 
     A corner is a 3x3 local maximum of the response, at least ``min_quality`` of the
@@ -111,11 +117,13 @@ def occupancy_grid(xy: np.ndarray, shape, grid: int = GRID) -> np.ndarray:
 
 def _stats(prefix: str):
     return [f"{prefix}_log_count", f"{prefix}_log_mean_response", f"{prefix}_log_max_response"] + [
-        f"{prefix}_grid_{i}{j}" for i in range(GRID) for j in range(GRID)]
+        f"{prefix}_grid_{i}{j}" for i in range(GRID) for j in range(GRID)
+    ]
 
 
-FEATURE_NAMES = ([f"lbp_{i}" for i in range(59)] + _stats("brisk") + _stats("harris")
-                 + ["gray_mean", "gray_std"])
+FEATURE_NAMES = (
+    [f"lbp_{i}" for i in range(59)] + _stats("brisk") + _stats("harris") + ["gray_mean", "gray_std"]
+)
 
 
 def image_features(img: np.ndarray) -> np.ndarray:
@@ -136,11 +144,13 @@ def image_features(img: np.ndarray) -> np.ndarray:
     def block(xy, r):
         if len(r) == 0:
             return np.r_[0.0, 0.0, 0.0, occupancy_grid(xy, g.shape)]
-        return np.r_[np.log1p(len(r)), np.log1p(r.mean()), np.log1p(r.max()),
-                     occupancy_grid(xy, g.shape)]
+        return np.r_[
+            np.log1p(len(r)), np.log1p(r.mean()), np.log1p(r.max()), occupancy_grid(xy, g.shape)
+        ]
 
-    return np.r_[lbp_histogram(g), block(b_xy, b_r), block(h_xy, h_r),
-                 g.mean() / 255.0, g.std() / 255.0]
+    return np.r_[
+        lbp_histogram(g), block(b_xy, b_r), block(h_xy, h_r), g.mean() / 255.0, g.std() / 255.0
+    ]
 
 
 def blank_fraction_from_image(img: np.ndarray, window: int = 9, threshold: float = 2.0) -> float:

@@ -40,9 +40,17 @@ def min_jerk(tau: np.ndarray) -> np.ndarray:
     return tau**3 * (10 - 15 * tau + 6 * tau**2)
 
 
-def plan_waypoints(rng: np.random.Generator, room_size, sheets, duration_s: float,
-                   p_sheet: float = 0.35, margin: float = 1.2, z_range=(0.9, 1.9),
-                   speed: float = 0.6, yaw_rate: float = 0.9):
+def plan_waypoints(
+    rng: np.random.Generator,
+    room_size,
+    sheets,
+    duration_s: float,
+    p_sheet: float = 0.35,
+    margin: float = 1.2,
+    z_range=(0.9, 1.9),
+    speed: float = 0.6,
+    yaw_rate: float = 0.9,
+):
     """Waypoints (times (K,), positions (K, 3), yaws (K,)) covering ``duration_s``.
 
     Each move goes to a random point (margin ``margin`` m from the walls) looking at a
@@ -62,8 +70,12 @@ def plan_waypoints(rng: np.random.Generator, room_size, sheets, duration_s: floa
             return q, s.center + rng.normal(0, 0.2, 3)
         q = rng.uniform(lo, hi)
         along = rng.uniform(0.5, W - 0.5)
-        return q, [np.array([along, 0, 1.4]), np.array([along, D, 1.4]),
-                   np.array([0, along, 1.4]), np.array([W, along, 1.4])][rng.integers(4)]
+        return q, [
+            np.array([along, 0, 1.4]),
+            np.array([along, D, 1.4]),
+            np.array([0, along, 1.4]),
+            np.array([W, along, 1.4]),
+        ][rng.integers(4)]
 
     def heading(q, target, yaw):
         d = np.asarray(target)[:2] - q[:2]
@@ -124,10 +136,16 @@ def body_rates(R_wb: np.ndarray, t: np.ndarray) -> np.ndarray:
     return mid
 
 
-def imu_measurements(flight: Flight, rng: np.random.Generator, accel_noise: float = 0.08,
-                     gyro_noise: float = 0.004, accel_bias: float = 0.06,
-                     gyro_bias: float = 0.003, bias_walk: float = 0.002,
-                     gravity_noise: float = 0.003) -> np.ndarray:
+def imu_measurements(
+    flight: Flight,
+    rng: np.random.Generator,
+    accel_noise: float = 0.08,
+    gyro_noise: float = 0.004,
+    accel_bias: float = 0.06,
+    gyro_bias: float = 0.003,
+    bias_walk: float = 0.002,
+    gravity_noise: float = 0.003,
+) -> np.ndarray:
     """The 9 IMU values (N, 9) at the flight's samples, in the body frame.
 
     Accelerometer: specific force R_wb^T (a + g e3) m/s^2; gyroscope: body rates rad/s;

@@ -79,8 +79,9 @@ def _numbers(path: Path, n_cols: int, what: str):
         if not all(math.isfinite(v) for v in vals):
             raise TumFormatError(path, no, f"NaN or infinite value in {f!r}")
         if rows and vals[0] <= rows[-1][0]:
-            raise TumFormatError(path, no, f"timestamp {f[0]} does not increase "
-                                           f"(previous {rows[-1][0]:.6f})")
+            raise TumFormatError(
+                path, no, f"timestamp {f[0]} does not increase (previous {rows[-1][0]:.6f})"
+            )
         rows.append(vals)
         lines.append(no)
     return np.array(rows, np.float64).reshape(-1, n_cols), np.array(lines, int)
@@ -139,8 +140,10 @@ def write_trajectory(path, t, xyz, q_wxyz, header: str = "trajectory") -> Path:
         raise ValueError(f"write_trajectory: lengths differ t={len(t)} xyz={len(xyz)} q={len(q)}")
     out = [f"# {header}", "# timestamp tx ty tz qx qy qz qw"]
     for ti, p, qi in zip(t, xyz, q):
-        out.append(f"{ti:.6f} {p[0]:.6f} {p[1]:.6f} {p[2]:.6f} "
-                   f"{qi[1]:.6f} {qi[2]:.6f} {qi[3]:.6f} {qi[0]:.6f}")
+        out.append(
+            f"{ti:.6f} {p[0]:.6f} {p[1]:.6f} {p[2]:.6f} "
+            f"{qi[1]:.6f} {qi[2]:.6f} {qi[3]:.6f} {qi[0]:.6f}"
+        )
     return write_text(path, "\n".join(out) + "\n")
 
 
@@ -153,8 +156,9 @@ def read_file_list(path):
     ts, names, lines = [], [], []
     for no, f in _data_lines(path):
         if len(f) != 2:
-            raise TumFormatError(path, no, f"image list line has {len(f)} columns, expected 2 "
-                                           "(timestamp filename)")
+            raise TumFormatError(
+                path, no, f"image list line has {len(f)} columns, expected 2 (timestamp filename)"
+            )
         try:
             t = float(f[0])
         except ValueError:
@@ -196,8 +200,10 @@ def write_imu(path, t, values) -> Path:
     values = np.asarray(values, float)
     if values.ndim != 2 or values.shape[1] != 9 or len(values) != len(t):
         raise ValueError(f"write_imu: values must be (N, 9) with N={len(t)}, got {values.shape}")
-    out = ["# imu: body-frame accelerometer (m/s^2), gyroscope (rad/s), gravity direction (unit)",
-           "# timestamp " + " ".join(IMU_COLUMNS)]
+    out = [
+        "# imu: body-frame accelerometer (m/s^2), gyroscope (rad/s), gravity direction (unit)",
+        "# timestamp " + " ".join(IMU_COLUMNS),
+    ]
     out += [f"{ti:.6f} " + " ".join(f"{v:.6f}" for v in row) for ti, row in zip(t, values)]
     return write_text(path, "\n".join(out) + "\n")
 
@@ -246,9 +252,15 @@ def read_intrinsics(root, width: int = 640, height: int = 480) -> Intrinsics:
     if p.exists():
         try:
             d = json.loads(p.read_text())
-            intr = Intrinsics(float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]),
-                              int(d["width"]), int(d["height"]),
-                              float(d.get("depth_factor", DEPTH_FACTOR)))
+            intr = Intrinsics(
+                float(d["fx"]),
+                float(d["fy"]),
+                float(d["cx"]),
+                float(d["cy"]),
+                int(d["width"]),
+                int(d["height"]),
+                float(d.get("depth_factor", DEPTH_FACTOR)),
+            )
         except (ValueError, KeyError, TypeError) as exc:
             raise TumFormatError(p, None, f"bad intrinsics ({type(exc).__name__}: {exc})") from None
         if min(intr.fx, intr.fy, intr.width, intr.height, intr.depth_factor) <= 0:
@@ -257,8 +269,7 @@ def read_intrinsics(root, width: int = 640, height: int = 480) -> Intrinsics:
     key = next((k for k in ("freiburg1", "freiburg2", "freiburg3") if k in root.name), "default")
     fx, fy, cx, cy = TUM_INTRINSICS[key]
     sx, sy = width / 640.0, height / 480.0  # the calibrations are for 640x480 images
-    return Intrinsics(fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5, width,
-                      height)
+    return Intrinsics(fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5, width, height)
 
 
 # --------------------------------------------------------------------------- images
@@ -312,8 +323,9 @@ class Sequence:
         path = self.rgb_files[i]
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if img is None:
-            raise TumFormatError(path, None,
-                                 f"unreadable image (listed at {self._where('rgb', i)})")
+            raise TumFormatError(
+                path, None, f"unreadable image (listed at {self._where('rgb', i)})"
+            )
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
     def gray(self, i: int) -> np.ndarray:
@@ -327,12 +339,17 @@ class Sequence:
         path = self.depth_files[j]
         d = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if d is None:
-            raise TumFormatError(path, None,
-                                 f"unreadable depth image (listed at {self._where('depth', j)})")
+            raise TumFormatError(
+                path, None, f"unreadable depth image (listed at {self._where('depth', j)})"
+            )
         if d.dtype != np.uint16 or d.ndim != 2:
-            raise TumFormatError(path, None, f"depth must be a 16-bit single-channel PNG, got "
-                                             f"{d.dtype} {d.shape} (listed at "
-                                             f"{self._where('depth', j)})")
+            raise TumFormatError(
+                path,
+                None,
+                f"depth must be a 16-bit single-channel PNG, got "
+                f"{d.dtype} {d.shape} (listed at "
+                f"{self._where('depth', j)})",
+            )
         return d.astype(np.float32) / np.float32(self.intrinsics.depth_factor)
 
 
@@ -346,8 +363,11 @@ def associate(t_a, t_b, max_dt: float):
     t_a, t_b = np.asarray(t_a, float), np.asarray(t_b, float)
     if len(t_a) == 0 or len(t_b) == 0:
         return np.zeros(0, int), np.zeros(0, int)
-    k = np.clip(np.searchsorted(t_b, t_a), 1, len(t_b) - 1) if len(t_b) > 1 else np.zeros(
-        len(t_a), int)
+    k = (
+        np.clip(np.searchsorted(t_b, t_a), 1, len(t_b) - 1)
+        if len(t_b) > 1
+        else np.zeros(len(t_a), int)
+    )
     if len(t_b) > 1:
         k = np.where(np.abs(t_b[k - 1] - t_a) <= np.abs(t_b[k] - t_a), k - 1, k)
     dt = np.abs(t_b[k] - t_a)
@@ -375,8 +395,10 @@ def load_sequence(root, max_dt: float = 0.02, check_files: bool = True) -> Seque
     rgb_files = [root / n for n in rgb_names]
     depth_files = [root / n for n in dep_names]
     if check_files:
-        for lst, files, lines in ((root / "rgb.txt", rgb_files, rgb_lines),
-                                  (root / "depth.txt", depth_files, dep_lines)):
+        for lst, files, lines in (
+            (root / "rgb.txt", rgb_files, rgb_lines),
+            (root / "depth.txt", depth_files, dep_lines),
+        ):
             for f, no in zip(files, lines):
                 if not f.is_file():
                     raise TumFormatError(lst, int(no), f"listed image {f} is missing")
@@ -390,8 +412,17 @@ def load_sequence(root, max_dt: float = 0.02, check_files: bool = True) -> Seque
             h, w = img.shape[:2]
     gt = read_trajectory(root / "groundtruth.txt") if (root / "groundtruth.txt").exists() else None
     est = read_trajectory(root / "estimate.txt") if (root / "estimate.txt").exists() else None
-    seq = Sequence(root, read_intrinsics(root, w, h), rgb_t, rgb_files, depth_files, depth_index,
-                   gt, est, read_imu(root))
+    seq = Sequence(
+        root,
+        read_intrinsics(root, w, h),
+        rgb_t,
+        rgb_files,
+        depth_files,
+        depth_index,
+        gt,
+        est,
+        read_imu(root),
+    )
     seq._lines = {"rgb": (root / "rgb.txt", rgb_lines), "depth": (root / "depth.txt", dep_lines)}
     return seq
 

@@ -64,8 +64,13 @@ def finite_difference(t, x) -> np.ndarray:
     return np.gradient(np.asarray(x, float), t, axis=0)
 
 
-def error_rate_labels(estimate: Trajectory, groundtruth: Trajectory, max_dt: float = 0.02,
-                      with_scale: bool = False, min_pairs: int = 10) -> ErrorRateLabels:
+def error_rate_labels(
+    estimate: Trajectory,
+    groundtruth: Trajectory,
+    max_dt: float = 0.02,
+    with_scale: bool = False,
+    min_pairs: int = 10,
+) -> ErrorRateLabels:
     """Associate, align (Umeyama, whole sequence), and differentiate the error (section 2.2).
 
     ``max_dt`` (s): nearest-timestamp association tolerance. ``with_scale``: a similarity
@@ -76,10 +81,13 @@ def error_rate_labels(estimate: Trajectory, groundtruth: Trajectory, max_dt: flo
     """
     ie, ig = associate(estimate.t, groundtruth.t, max_dt)
     if len(ie) < max(min_pairs, 3):
-        raise TumFormatError(estimate.source or "estimate", None,
-                             f"only {len(ie)} timestamps associate with "
-                             f"{groundtruth.source or 'ground truth'} within {max_dt} s; "
-                             f"need at least {max(min_pairs, 3)} to align")
+        raise TumFormatError(
+            estimate.source or "estimate",
+            None,
+            f"only {len(ie)} timestamps associate with "
+            f"{groundtruth.source or 'ground truth'} within {max_dt} s; "
+            f"need at least {max(min_pairs, 3)} to align",
+        )
     est, gt, t = estimate.xyz[ie], groundtruth.xyz[ig], estimate.t[ie]
     try:
         R, ta, s = umeyama_alignment(est, gt, with_scale=with_scale)
@@ -95,13 +103,28 @@ def error_rate_labels(estimate: Trajectory, groundtruth: Trajectory, max_dt: flo
     norm = np.linalg.norm(err, axis=1)
     rate = finite_difference(t, norm)
     rate_xyz = finite_difference(t, np.abs(err))
-    return ErrorRateLabels(t, ie, ig, gt, est, aligned, err, norm, rate, rate_xyz,
-                           rate_xyz.mean(axis=1), R, ta, float(s))
+    return ErrorRateLabels(
+        t,
+        ie,
+        ig,
+        gt,
+        est,
+        aligned,
+        err,
+        norm,
+        rate,
+        rate_xyz,
+        rate_xyz.mean(axis=1),
+        R,
+        ta,
+        float(s),
+    )
 
 
 def labels_from_files(estimate_path, groundtruth_path, **kw) -> ErrorRateLabels:
     """:func:`error_rate_labels` of two TUM trajectory files."""
     from perceptlab.fidelity.formats import read_trajectory
 
-    return error_rate_labels(read_trajectory(Path(estimate_path)),
-                             read_trajectory(Path(groundtruth_path)), **kw)
+    return error_rate_labels(
+        read_trajectory(Path(estimate_path)), read_trajectory(Path(groundtruth_path)), **kw
+    )

@@ -113,16 +113,22 @@ class RGBDOdometry:
             return None, len(good), 0
         qi = np.array([m.queryIdx for m in good])
         ti = np.array([m.trainIdx for m in good])
-        ok = prev["valid"][qi] & (np.linalg.norm(kp[ti] - prev["kp"][qi], axis=1)
-                                  <= max_disp)
+        ok = prev["valid"][qi] & (np.linalg.norm(kp[ti] - prev["kp"][qi], axis=1) <= max_disp)
         if ok.sum() < self.min_inliers:
             return None, len(good), 0
         obj = prev["xyz"][prev["row"][qi[ok]]]
         img = kp[ti[ok]]
         cv2.setRNGSeed(self.seed)
         found, rvec, tvec, inl = cv2.solvePnPRansac(
-            obj, img, self.K, None, iterationsCount=100, reprojectionError=self.ransac_px,
-            confidence=0.99, flags=cv2.SOLVEPNP_EPNP)
+            obj,
+            img,
+            self.K,
+            None,
+            iterationsCount=100,
+            reprojectionError=self.ransac_px,
+            confidence=0.99,
+            flags=cv2.SOLVEPNP_EPNP,
+        )
         n_in = 0 if inl is None else len(inl)
         if not found or n_in < self.min_inliers:
             return None, len(good), n_in
@@ -133,8 +139,13 @@ class RGBDOdometry:
         T[:3, 3] = tvec[:, 0]
         return T, len(good), n_in
 
-    def track(self, gray: np.ndarray, depth: np.ndarray, t: float | None = None,
-              gyro: np.ndarray | None = None) -> tuple[np.ndarray, TrackInfo]:
+    def track(
+        self,
+        gray: np.ndarray,
+        depth: np.ndarray,
+        t: float | None = None,
+        gyro: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, TrackInfo]:
         """Process one frame: gray (H, W) uint8, depth (H, W) float m (0 = none).
 
         Matches against the current keyframe (not the previous frame, so that a hover
@@ -151,8 +162,9 @@ class RGBDOdometry:
             # ORB's 31-px patch and border suit 320+ px images; small ones get a smaller
             # patch so the border does not eat the view.
             patch = int(np.clip(round(31 * gray.shape[1] / 320), 11, 31))
-            self._orb = cv2.ORB_create(nfeatures=self.n_features, edgeThreshold=patch,
-                                       patchSize=patch)
+            self._orb = cv2.ORB_create(
+                nfeatures=self.n_features, edgeThreshold=patch, patchSize=patch
+            )
         kps, des = self._orb.detectAndCompute(gray, None)
         kp = np.array([k.pt for k in kps], np.float64).reshape(-1, 2)
         st = self._state
@@ -165,12 +177,15 @@ class RGBDOdometry:
             dt = 1 / 30 if t is None or st["t"] is None else max(t - st["t"], 1e-3)
             dt_kf = 1 / 30 if t is None or kf["t"] is None else max(t - kf["t"], 1e-3)
             T_ck, info.n_matches, info.n_inliers = self._pnp(
-                kf, kp, des, self.max_flow * gray.shape[1] * dt_kf)
+                kf, kp, des, self.max_flow * gray.shape[1] * dt_kf
+            )
             T = None if T_ck is None else _rigid(kf["T_0k"] @ se3_inverse(T_ck))
             if T is not None:
                 step = _rigid(se3_inverse(st["T_0c"]) @ T)
-                if (np.linalg.norm(step[:3, 3]) > self.max_speed * dt
-                        or rotation_angle_deg(step[:3, :3]) > self.max_turn_rate_deg * dt):
+                if (
+                    np.linalg.norm(step[:3, 3]) > self.max_speed * dt
+                    or rotation_angle_deg(step[:3, :3]) > self.max_turn_rate_deg * dt
+                ):
                     T = None  # implausible jump: a degenerate fit on a few clustered points
             if T is not None:
                 info.tracked = True
@@ -184,9 +199,16 @@ class RGBDOdometry:
             st["T_0c"] = T
         if new_kf:
             xyz, valid = self._lift(kp, depth)
-            st["prev"] = {"kp": kp, "des": des, "xyz": xyz, "valid": valid,
-                          "row": np.cumsum(valid) - 1, "T_0k": st["T_0c"].copy(),
-                          "n_ref": None, "t": t}
+            st["prev"] = {
+                "kp": kp,
+                "des": des,
+                "xyz": xyz,
+                "valid": valid,
+                "row": np.cumsum(valid) - 1,
+                "T_0k": st["T_0c"].copy(),
+                "n_ref": None,
+                "t": t,
+            }
         st["t"] = t
         return st["T_0c"].copy(), info
 
@@ -210,13 +232,15 @@ class RGBDOdometry:
         it = frames
         if progress:
             from tqdm.auto import tqdm
+
             it = tqdm(frames, desc="odometry")
         for t, gray, depth in it:
             T, info = self.track(gray, depth, t)
             ts.append(t), poses.append(T), infos.append(info)
         P = np.array(poses).reshape(-1, 4, 4)
-        return Trajectory(np.array(ts, float), P[:, :3, 3],
-                          rotmat_to_quat(P[:, :3, :3]).reshape(-1, 4)), infos
+        return Trajectory(
+            np.array(ts, float), P[:, :3, 3], rotmat_to_quat(P[:, :3, :3]).reshape(-1, 4)
+        ), infos
 
 
 def run_on_sequence(seq, progress: bool = False, **kw) -> tuple[Trajectory, list[TrackInfo]]:

@@ -12,8 +12,17 @@ from perceptlab.fidelity.twin import TwinConfig, generate_twin
 
 # Small enough to commit (about 1.5 MB), long enough for train/val/test blocks of time;
 # lighter sensor noise than the full twin, because noise is what PNG cannot compress.
-STUB_CONFIG = dict(n_flights=2, duration_s=5.2, width=128, height=96, fps=5.0,
-                   imu_per_frame=8, p_sheet=0.6, rgb_noise=0.5, depth_noise=0.3)
+STUB_CONFIG = dict(
+    n_flights=2,
+    duration_s=5.2,
+    width=128,
+    height=96,
+    fps=5.0,
+    imu_per_frame=8,
+    p_sheet=0.6,
+    rgb_noise=0.5,
+    depth_noise=0.3,
+)
 
 
 def stub_config(seed: int = 0) -> TwinConfig:

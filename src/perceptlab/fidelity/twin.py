@@ -84,16 +84,34 @@ def tango_room(seed: int, n_sheets: int = 3, n_clutter: int = 8, size=(6.0, 6.0,
     inst = 100
     for k in range(8):  # posters break up the walls' repetitive textures
         wall = walls[k % 4]
-        prims.append(wall_panel(wall, rng.uniform(-2.2, 2.2), rng.uniform(-0.6, 0.6),
-                                tuple(rng.uniform(0.5, 1.0, 2)), tx.poster(rng), WALL, inst))
+        prims.append(
+            wall_panel(
+                wall,
+                rng.uniform(-2.2, 2.2),
+                rng.uniform(-0.6, 0.6),
+                tuple(rng.uniform(0.5, 1.0, 2)),
+                tx.poster(rng),
+                WALL,
+                inst,
+            )
+        )
         inst += 1
     sheets = []
     for j, w in enumerate(rng.permutation(4)[:n_sheets]):
-        s = wall_panel(walls[w], rng.uniform(-1.0, 1.0), -0.1, (3.2, 2.8), tx.white_sheet(),
-                       SHEET, 200 + j, offset=0.03)
+        s = wall_panel(
+            walls[w],
+            rng.uniform(-1.0, 1.0),
+            -0.1,
+            (3.2, 2.8),
+            tx.white_sheet(),
+            SHEET,
+            200 + j,
+            offset=0.03,
+        )
         sheets.append(s)
-    prims += clutter_boxes(n_clutter, rng, (0.6, W - 0.6, 0.6, D - 0.6), 300,
-                           size_range=(0.3, 0.9), class_id=CLUTTER)
+    prims += clutter_boxes(
+        n_clutter, rng, (0.6, W - 0.6, 0.6, D - 0.6), 300, size_range=(0.3, 0.9), class_id=CLUTTER
+    )
     return prims + sheets, sheets
 
 
@@ -115,16 +133,16 @@ def camera_of(cfg: TwinConfig) -> PinholeCamera:
 class RenderedFlight:
     """Frames and streams of one flight, in memory (what :func:`write_flight` stores)."""
 
-    frame_t: np.ndarray       # (N,) s
-    rgb: list                 # N x (H, W, 3) uint8
-    depth: list               # N x (H, W) float32 m, already quantised as on disk
+    frame_t: np.ndarray  # (N,) s
+    rgb: list  # N x (H, W, 3) uint8
+    depth: list  # N x (H, W) float32 m, already quantised as on disk
     blank_fraction: np.ndarray  # (N,) share of pixels on a white sheet
-    gt_t: np.ndarray          # (M,) s, M = imu_per_frame * N
-    gt_T_wc: np.ndarray       # (M, 4, 4) camera poses, with VICON noise
-    imu: np.ndarray           # (M, 9)
+    gt_t: np.ndarray  # (M,) s, M = imu_per_frame * N
+    gt_T_wc: np.ndarray  # (M, 4, 4) camera poses, with VICON noise
+    imu: np.ndarray  # (M, 9)
     estimate_t: np.ndarray
-    estimate_T: np.ndarray    # (N, 4, 4) odometry, start frame
-    tracked: np.ndarray       # (N,) bool
+    estimate_T: np.ndarray  # (N, 4, 4) odometry, start frame
+    tracked: np.ndarray  # (N,) bool
 
 
 def simulate_flight(cfg: TwinConfig, index: int, progress: bool = False) -> RenderedFlight:
@@ -132,8 +150,9 @@ def simulate_flight(cfg: TwinConfig, index: int, progress: bool = False) -> Rend
     rng = np.random.default_rng([cfg.seed, index, 3])
     prims, sheets = tango_room(cfg.seed, cfg.n_sheets, cfg.n_clutter)
     cam = camera_of(cfg)
-    times, pos, yaws = plan_waypoints(rng, (6.0, 6.0, 3.0), sheets, cfg.duration_s,
-                                      p_sheet=cfg.p_sheet)
+    times, pos, yaws = plan_waypoints(
+        rng, (6.0, 6.0, 3.0), sheets, cfg.duration_s, p_sheet=cfg.p_sheet
+    )
     n = int(round(cfg.duration_s * cfg.fps))
     rate = cfg.fps * cfg.imu_per_frame
     t0 = 1000.0 + 100.0 * index  # seconds; distinct per flight like separate recordings
@@ -145,6 +164,7 @@ def simulate_flight(cfg: TwinConfig, index: int, progress: bool = False) -> Rend
     frames = range(0, len(t_fine), cfg.imu_per_frame)
     if progress:
         from tqdm.auto import tqdm
+
         frames = tqdm(frames, desc=f"render flight {index}")
     rgbs, depths, blank = [], [], []
     for k in frames:
@@ -155,24 +175,38 @@ def simulate_flight(cfg: TwinConfig, index: int, progress: bool = False) -> Rend
         blur = cfg.exposure_s * cam.fx * (w + np.linalg.norm(imu[k, 3:6]))
         rgb = sensors.motion_blur(rgb, blur, float(rng.uniform(0, 180)))
         rgb = sensors.add_rgb_noise(rgb, rng, cfg.rgb_noise)
-        d = sensors.add_depth_noise(f.depth, rng, a=0.0012 * cfg.depth_noise,
-                                   b=0.0019 * cfg.depth_noise)
+        d = sensors.add_depth_noise(
+            f.depth, rng, a=0.0012 * cfg.depth_noise, b=0.0019 * cfg.depth_noise
+        )
         d = sensors.add_depth_holes(d, rng)
         d = disparity_quantize(sensors.limit_range(d, 0.3, cfg.max_depth_m))
         d = sensors.quantize_depth(d).astype(np.float32) / np.float32(5000.0)
         rgbs.append(rgb), depths.append(d)
         blank.append(float(np.isin(f.class_id, BLANK_CLASSES).mean()))
-    frame_t = t0 + t_fine[::cfg.imu_per_frame]
+    frame_t = t0 + t_fine[:: cfg.imu_per_frame]
     vo = RGBDOdometry(cam.K, seed=cfg.seed)
     import cv2
-    est, infos = vo.run((t, cv2.cvtColor(c, cv2.COLOR_RGB2GRAY), d)
-                        for t, c, d in zip(frame_t, rgbs, depths))
+
+    est, infos = vo.run(
+        (t, cv2.cvtColor(c, cv2.COLOR_RGB2GRAY), d) for t, c, d in zip(frame_t, rgbs, depths)
+    )
     est_T = np.tile(np.eye(4), (len(est), 1, 1))
     est_T[:, :3, 3] = est.xyz
     from perceptlab.geometry import quat_to_rotmat
+
     est_T[:, :3, :3] = quat_to_rotmat(est.q)
-    return RenderedFlight(frame_t, rgbs, depths, np.array(blank), t0 + t_fine, gt_T, imu,
-                          est.t, est_T, np.array([i.tracked for i in infos]))
+    return RenderedFlight(
+        frame_t,
+        rgbs,
+        depths,
+        np.array(blank),
+        t0 + t_fine,
+        gt_T,
+        imu,
+        est.t,
+        est_T,
+        np.array([i.tracked for i in infos]),
+    )
 
 
 def write_flight(out: Path, fl: RenderedFlight, cfg: TwinConfig) -> Path:
@@ -186,17 +220,30 @@ def write_flight(out: Path, fl: RenderedFlight, cfg: TwinConfig) -> Path:
         write_depth(out / names_d[-1], d)
     write_file_list(out / "rgb.txt", fl.frame_t, names_rgb, "color images (twin of paper 003)")
     write_file_list(out / "depth.txt", fl.frame_t, names_d, "depth maps, 16-bit, factor 5000")
-    write_trajectory(out / "groundtruth.txt", fl.gt_t, fl.gt_T_wc[:, :3, 3],
-                     rotmat_to_quat(fl.gt_T_wc[:, :3, :3]), "ground truth (VICON-like), camera")
-    write_trajectory(out / "estimate.txt", fl.estimate_t, fl.estimate_T[:, :3, 3],
-                     rotmat_to_quat(fl.estimate_T[:, :3, :3]), "odometry estimate, start frame")
+    write_trajectory(
+        out / "groundtruth.txt",
+        fl.gt_t,
+        fl.gt_T_wc[:, :3, 3],
+        rotmat_to_quat(fl.gt_T_wc[:, :3, :3]),
+        "ground truth (VICON-like), camera",
+    )
+    write_trajectory(
+        out / "estimate.txt",
+        fl.estimate_t,
+        fl.estimate_T[:, :3, 3],
+        rotmat_to_quat(fl.estimate_T[:, :3, :3]),
+        "odometry estimate, start frame",
+    )
     write_imu(out / "imu.txt", fl.gt_t, fl.imu)
     cam = camera_of(cfg)
     write_intrinsics(out, Intrinsics(cam.fx, cam.fy, cam.cx, cam.cy, cfg.width, cfg.height))
-    lines = ["# twin only: share of pixels on a white sheet, and whether PnP tracked",
-             "# timestamp blank_fraction tracked"]
-    lines += [f"{t:.6f} {b:.5f} {int(k)}" for t, b, k in zip(fl.frame_t, fl.blank_fraction,
-                                                               fl.tracked)]
+    lines = [
+        "# twin only: share of pixels on a white sheet, and whether PnP tracked",
+        "# timestamp blank_fraction tracked",
+    ]
+    lines += [
+        f"{t:.6f} {b:.5f} {int(k)}" for t, b, k in zip(fl.frame_t, fl.blank_fraction, fl.tracked)
+    ]
     write_text(out / "blank.txt", "\n".join(lines) + "\n")
     return out
 
@@ -217,10 +264,12 @@ def generate_twin(out_dir, cfg: TwinConfig, processes: int = 1, progress: bool =
         jobs = [(cfg, i, str(tmp)) for i in range(cfg.n_flights)]
         if processes > 1:
             import multiprocessing as mp
+
             with mp.get_context("spawn").Pool(processes) as pool:
                 done = pool.imap_unordered(_one, jobs)
                 if progress:
                     from tqdm.auto import tqdm
+
                     done = tqdm(done, total=len(jobs), desc="twin flights")
                 list(done)
         else:
@@ -246,6 +295,7 @@ def flight_dirs(root) -> list[Path]:
 def ensure_twin(out_dir, cfg: TwinConfig, processes: int = 2) -> list[Path]:
     """The cached twin in ``out_dir`` if its ``twin_config.json`` equals ``cfg``, else a new one."""
     import json
+
     p = Path(out_dir) / "twin_config.json"
     if p.exists():
         try:

@@ -29,18 +29,36 @@ from perceptlab.profiling.timing import (
     profile_model,
 )
 
-__all__ = ["ROW_COLUMNS", "backbone_summary", "fps_sweep", "multi_vs_single", "rows_markdown",
-           "time_models", "try_import"]
+__all__ = [
+    "ROW_COLUMNS",
+    "backbone_summary",
+    "fps_sweep",
+    "multi_vs_single",
+    "rows_markdown",
+    "time_models",
+    "try_import",
+]
 
 # the columns of a results row (issue 9 section 1): key -> header
-ROW_COLUMNS = {"model": "model", "batch": "batch", "threads": "threads", "device": "device",
-               "median_ms": "median ms", "iqr_ms": "IQR ms", "hz": "Hz", "params": "params",
-               "gflops": "GFLOPs", "achieved_gflops": "GFLOP/s", "share_of_peak": "share of peak"}
+ROW_COLUMNS = {
+    "model": "model",
+    "batch": "batch",
+    "threads": "threads",
+    "device": "device",
+    "median_ms": "median ms",
+    "iqr_ms": "IQR ms",
+    "hz": "Hz",
+    "params": "params",
+    "gflops": "GFLOPs",
+    "achieved_gflops": "GFLOP/s",
+    "share_of_peak": "share of peak",
+}
 
 
 def rows_markdown(rows: list[dict], columns: Mapping[str, str] = ROW_COLUMNS) -> str:
     """A Markdown table of ``rows`` (dicts) with ``columns`` (key -> header); floats to 4
     significant digits, a missing or None value as a dash."""
+
     def fmt(v):
         if v is None:
             return "–"
@@ -107,14 +125,25 @@ def time_models(
         if budget_s is not None and warmup > 0:
             # the first warm-up call is timed to size the repeats; on a model's first
             # setting that call is the FLOP count (the same kernels, one pass fewer)
-            first, counted = _first_call_s(built[name], inputs[name], t, device,
-                                           count_flops=known is None)
+            first, counted = _first_call_s(
+                built[name], inputs[name], t, device, count_flops=known is None
+            )
             known = counted if known is None else known
             n_rep = max(min_repeats, min(repeats, int(budget_s / max(first, 1e-6))))
             n_warm = warmup - 1
-        rows.append(profile_model(built[name], inputs[name], threads=t, device=device,
-                                  warmup=n_warm, repeats=n_rep, peak_gflops=peak.get(key),
-                                  name=name, flops=known))
+        rows.append(
+            profile_model(
+                built[name],
+                inputs[name],
+                threads=t,
+                device=device,
+                warmup=n_warm,
+                repeats=n_rep,
+                peak_gflops=peak.get(key),
+                name=name,
+                flops=known,
+            )
+        )
     return rows
 
 
@@ -130,8 +159,10 @@ def _first_call_s(model: nn.Module, x, threads, device, count_flops: bool = Fals
     def call():
         out.append(_pf.count_flops(model, args) if count_flops else model(*args))
 
-    sec = measure_latency(call, warmup=0, repeats=1, threads=threads,
-                          device=device)["median_ms"] / 1e3
+    sec = (
+        measure_latency(call, warmup=0, repeats=1, threads=threads, device=device)["median_ms"]
+        / 1e3
+    )
     return sec, (int(out[0]) if count_flops else None)
 
 
@@ -146,15 +177,22 @@ def backbone_summary(rows: list[dict]) -> dict[str, dict]:
     """
     out: dict[str, dict] = {}
     for name in dict.fromkeys(r["model"] for r in rows):
-        cpu = sorted((r for r in rows if r["model"] == name and r["device"] == "cpu"),
-                     key=lambda r: r["threads"])
+        cpu = sorted(
+            (r for r in rows if r["model"] == name and r["device"] == "cpu"),
+            key=lambda r: r["threads"],
+        )
         one, allt = cpu[0], cpu[-1]
         entry = {
-            "batch": one["batch"], "batch20_ms_1thread": one["median_ms"],
-            "batch20_ms_all_threads": allt["median_ms"], "all_threads": allt["threads"],
-            "hz": allt["hz"], "hz_1thread": one["hz"],
-            "hz_best_cpu": max(r["hz"] for r in cpu), "params": one["params"],
-            "gflops": one["gflops"], "share_of_peak": allt["share_of_peak"],
+            "batch": one["batch"],
+            "batch20_ms_1thread": one["median_ms"],
+            "batch20_ms_all_threads": allt["median_ms"],
+            "all_threads": allt["threads"],
+            "hz": allt["hz"],
+            "hz_1thread": one["hz"],
+            "hz_best_cpu": max(r["hz"] for r in cpu),
+            "params": one["params"],
+            "gflops": one["gflops"],
+            "share_of_peak": allt["share_of_peak"],
             "share_of_peak_1thread": one["share_of_peak"],
         }
         gpu = [r for r in rows if r["model"] == name and r["device"] == "cuda"]
@@ -179,6 +217,7 @@ def multi_vs_single(
     are multi / sum of singles; the reductions are ``100 (1 - ratio)``, as paper 001
     Table 4 states them (39 %, 35 %).
     """
+
     def call(model, x):
         model.eval()
         return lambda: model(*x) if isinstance(x, tuple) else model(x)
@@ -186,14 +225,20 @@ def multi_vs_single(
     fns = {"__multi__": call(*multi), **{k: call(m, x) for k, (m, x) in singles.items()}}
     lat = interleaved_latency(fns, warmup=warmup, repeats=repeats, threads=threads)
     multi_ms, multi_params = lat["__multi__"]["median_ms"], count_parameters(multi[0])
-    single = {k: {"params": count_parameters(m), "median_ms": lat[k]["median_ms"]}
-              for k, (m, _) in singles.items()}
+    single = {
+        k: {"params": count_parameters(m), "median_ms": lat[k]["median_ms"]}
+        for k, (m, _) in singles.items()
+    }
     p_sum = sum(s["params"] for s in single.values())
     t_sum = sum(s["median_ms"] for s in single.values())
     return {
-        "multi_params": multi_params, "multi_ms": multi_ms, "singles": single,
-        "singles_params": p_sum, "singles_ms": t_sum,
-        "params_ratio": multi_params / p_sum, "latency_ratio": multi_ms / t_sum,
+        "multi_params": multi_params,
+        "multi_ms": multi_ms,
+        "singles": single,
+        "singles_params": p_sum,
+        "singles_ms": t_sum,
+        "params_ratio": multi_params / p_sum,
+        "latency_ratio": multi_ms / t_sum,
         "params_reduction_pct": 100 * (1 - multi_params / p_sum),
         "latency_reduction_pct": 100 * (1 - multi_ms / t_sum),
         "multi_vs_one_single": multi_ms / (t_sum / len(single)),
@@ -214,6 +259,9 @@ def fps_sweep(
     out = {}
     for n in counts:
         lat = measure_latency(make_frame(int(n)), warmup=warmup, repeats=repeats, threads=threads)
-        out[str(n)] = {"fps": 1000.0 / lat["median_ms"], "median_ms": lat["median_ms"],
-                       "iqr_ms": lat["iqr_ms"]}
+        out[str(n)] = {
+            "fps": 1000.0 / lat["median_ms"],
+            "median_ms": lat["median_ms"],
+            "iqr_ms": lat["iqr_ms"],
+        }
     return out

@@ -109,11 +109,22 @@ def _evaluate(model, loader, device):
     return {"val_loss": losses / n, "val_accuracy": hits / n}
 
 
-def train_action_model(model: nn.Module, train: tuple, val: tuple, *, epochs: int,
-                       lr: float = 0.05, batch_size: int = 16, weight_decay: float = 1e-4,
-                       optimizer: str = "sgd",
-                       grad_clip: float | None = 5.0, checkpoint_dir=None, seed: int = 0,
-                       device: str = "cpu", progress: bool = True):
+def train_action_model(
+    model: nn.Module,
+    train: tuple,
+    val: tuple,
+    *,
+    epochs: int,
+    lr: float = 0.05,
+    batch_size: int = 16,
+    weight_decay: float = 1e-4,
+    optimizer: str = "sgd",
+    grad_clip: float | None = 5.0,
+    checkpoint_dir=None,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: bool = True,
+):
     """Train ST-GCN through :func:`perceptlab.train.fit` (checkpoint and resume come with
     it) with ``optimizer`` "sgd" (Nesterov momentum 0.9, as Yan et al.) or "adam"
     (AdamW, quicker to converge in a short run), a cosine schedule and gradient-norm
@@ -121,33 +132,51 @@ def train_action_model(model: nn.Module, train: tuple, val: tuple, *, epochs: in
     ``train``/``val`` are (X, y) arrays. -> FitResult."""
     torch.manual_seed(seed)
     if optimizer == "sgd":
-        opt = torch.optim.SGD(model.parameters(), lr=lr, momentum=0.9, nesterov=True,
-                              weight_decay=weight_decay)
+        opt = torch.optim.SGD(
+            model.parameters(), lr=lr, momentum=0.9, nesterov=True, weight_decay=weight_decay
+        )
     elif optimizer == "adam":
         opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
     else:
         raise ValueError(f"optimizer must be 'sgd' or 'adam', got {optimizer!r}")
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(epochs, 1))
-    return fit(model, _loader(*train, batch_size, True, seed), loss_fn=_loss_fn, optimizer=opt,
-               epochs=epochs, val_loader=_loader(*val, 64, False, seed), evaluate=_evaluate,
-               scheduler=sched, select=("val_accuracy", "max"), grad_clip=grad_clip,
-               checkpoint_dir=checkpoint_dir,
-               seed=seed, device=device, progress=progress, desc="ST-GCN")
+    return fit(
+        model,
+        _loader(*train, batch_size, True, seed),
+        loss_fn=_loss_fn,
+        optimizer=opt,
+        epochs=epochs,
+        val_loader=_loader(*val, 64, False, seed),
+        evaluate=_evaluate,
+        scheduler=sched,
+        select=("val_accuracy", "max"),
+        grad_clip=grad_clip,
+        checkpoint_dir=checkpoint_dir,
+        seed=seed,
+        device=device,
+        progress=progress,
+        desc="ST-GCN",
+    )
 
 
 @torch.no_grad()
-def predict_proba(model: nn.Module, X: np.ndarray, batch_size: int = 64,
-                  device: str = "cpu") -> np.ndarray:
+def predict_proba(
+    model: nn.Module, X: np.ndarray, batch_size: int = 64, device: str = "cpu"
+) -> np.ndarray:
     """Softmax scores (N, classes) of samples X (N, 3, T, 18, M), in eval mode."""
     model.eval()
-    out = [torch.softmax(model(torch.from_numpy(np.ascontiguousarray(X[i:i + batch_size]))
-                               .to(device)), 1).cpu().numpy()
-           for i in range(0, len(X), batch_size)]
+    out = [
+        torch.softmax(
+            model(torch.from_numpy(np.ascontiguousarray(X[i : i + batch_size])).to(device)), 1
+        )
+        .cpu()
+        .numpy()
+        for i in range(0, len(X), batch_size)
+    ]
     return np.concatenate(out) if out else np.zeros((0, model.fc.out_features))
 
 
-def scene_accuracies(model: nn.Module, scenes, actions: Sequence[str],
-                     device: str = "cpu") -> dict:
+def scene_accuracies(model: nn.Module, scenes, actions: Sequence[str], device: str = "cpu") -> dict:
     """Per-pedestrian vs holistic accuracy over multi-person clips (section 6).
 
     Per-pedestrian: each skeleton is its own sample (a batch of P). Holistic: the P
@@ -166,6 +195,11 @@ def scene_accuracies(model: nn.Module, scenes, actions: Sequence[str],
         hol += [scene_label] * len(keep)
     if not y:
         raise ValueError("no labelled pedestrians in the scene clips")
-    return {"per_pedestrian": accuracy(y, per), "holistic": accuracy(y, hol),
-            "n_pedestrians": len(y), "y": np.asarray(y), "per_pedestrian_pred": np.asarray(per),
-            "holistic_pred": np.asarray(hol)}
+    return {
+        "per_pedestrian": accuracy(y, per),
+        "holistic": accuracy(y, hol),
+        "n_pedestrians": len(y),
+        "y": np.asarray(y),
+        "per_pedestrian_pred": np.asarray(per),
+        "holistic_pred": np.asarray(hol),
+    }

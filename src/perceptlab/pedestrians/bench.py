@@ -20,9 +20,14 @@ def run(quick: bool = False, threads: int = 1) -> dict:
         for n in (1, 5, 9):
             frame, ids, _ = build_frame(n, seed=n)
             for batched in (False, True):
-                lat = measure_latency(lambda f=frame, i=ids, b=batched, m=models: run_pipeline(
-                    f, m, batched=b, ids=i), warmup=1, repeats=3 if quick else 10,
-                    threads=threads)
+                lat = measure_latency(
+                    lambda f=frame, i=ids, b=batched, m=models: run_pipeline(
+                        f, m, batched=b, ids=i
+                    ),
+                    warmup=1,
+                    repeats=3 if quick else 10,
+                    threads=threads,
+                )
                 key = f"{size}_{n}_pedestrians_{'batched' if batched else 'one_by_one'}"
                 out[f"{key}_fps"] = round(1e3 / lat["median_ms"], 2)
                 out[f"{key}_median_ms"] = round(lat["median_ms"], 2)

@@ -56,16 +56,34 @@ def write_dataset(root, items: list[tuple[str, str, Capture]], config: dict | No
     for cid, split, cap in items:
         for t in range(cap.keypoints.shape[0]):
             write_frame(root / cid / frame_name(cid, t), cap.keypoints[t], cap.person_ids)
-        write_json(root / "truth" / f"{cid}.json", {
-            "K": np.round(cap.K, 4), "T_cw": np.round(cap.T_cw, 6), "heights": cap.heights,
-            "head_forward_cam": np.round(cap.head_forward_cam, 4),
-            "centroid_world": np.round(cap.centroid_world, 4)})
-        index.append({"id": cid, "split": split,
-                      "people": {str(i): a for i, a in zip(cap.person_ids, cap.actions)}})
+        write_json(
+            root / "truth" / f"{cid}.json",
+            {
+                "K": np.round(cap.K, 4),
+                "T_cw": np.round(cap.T_cw, 6),
+                "heights": cap.heights,
+                "head_forward_cam": np.round(cap.head_forward_cam, 4),
+                "centroid_world": np.round(cap.centroid_world, 4),
+            },
+        )
+        index.append(
+            {
+                "id": cid,
+                "split": split,
+                "people": {str(i): a for i, a in zip(cap.person_ids, cap.actions)},
+            }
+        )
     cap0 = items[0][2]
-    write_json(root / "dataset.json", {"actions": list(ACTIONS), "fps": cap0.fps,
-                                       "image_size": list(cap0.image_size), "clips": index,
-                                       "config": config or {}})
+    write_json(
+        root / "dataset.json",
+        {
+            "actions": list(ACTIONS),
+            "fps": cap0.fps,
+            "image_size": list(cap0.image_size),
+            "clips": index,
+            "config": config or {},
+        },
+    )
     return root
 
 
@@ -96,10 +114,13 @@ def load_dataset(root) -> tuple[dict, list[Clip]]:
         tpath = root / "truth" / f"{entry['id']}.json"
         truth = None
         if tpath.exists():
-            truth = {k: np.asarray(v) if k != "heights" else v
-                     for k, v in json.loads(tpath.read_text()).items()}
-        clips.append(Clip(entry["id"], entry["split"], kp, ids, acts,
-                          tuple(meta["image_size"]), truth))
+            truth = {
+                k: np.asarray(v) if k != "heights" else v
+                for k, v in json.loads(tpath.read_text()).items()
+            }
+        clips.append(
+            Clip(entry["id"], entry["split"], kp, ids, acts, tuple(meta["image_size"]), truth)
+        )
     return meta, clips
 
 
@@ -111,8 +132,9 @@ def generate_twin(config: dict, progress: bool = False) -> list[tuple[str, str, 
 
     rng = np.random.default_rng(config["seed"])
     noise = DetectorNoise(**config.get("noise", {}))
-    jobs = [(split, [a]) for split, n in config["per_action"].items() for a in ACTIONS
-            for _ in range(n)]
+    jobs = [
+        (split, [a]) for split, n in config["per_action"].items() for a in ACTIONS for _ in range(n)
+    ]
     lo, hi = config["people"]
     for _ in range(config["n_scenes"]):
         k = int(rng.integers(lo, hi + 1))
@@ -120,8 +142,14 @@ def generate_twin(config: dict, progress: bool = False) -> list[tuple[str, str, 
     items = []
     for i, (split, acts) in enumerate(tqdm(jobs, desc="twin clips", disable=not progress)):
         spread = 0.0 if len(acts) == 1 else 2.5
-        cap = simulate([str(a) for a in acts], rng, config["n_frames"], spread=spread,
-                       distance=(4.0, 12.0) if len(acts) == 1 else (3.0, 8.0), noise=noise)
+        cap = simulate(
+            [str(a) for a in acts],
+            rng,
+            config["n_frames"],
+            spread=spread,
+            distance=(4.0, 12.0) if len(acts) == 1 else (3.0, 8.0),
+            noise=noise,
+        )
         items.append((f"c{i:04d}", split, cap))
     return items
 

@@ -20,9 +20,11 @@ import numpy as np
 from perceptlab.io import write_text
 
 N_KEYPOINTS = 18
-_EMPTY = ('"face_keypoints_2d":[],"hand_left_keypoints_2d":[],"hand_right_keypoints_2d":[],'
-          '"pose_keypoints_3d":[],"face_keypoints_3d":[],"hand_left_keypoints_3d":[],'
-          '"hand_right_keypoints_3d":[]')
+_EMPTY = (
+    '"face_keypoints_2d":[],"hand_left_keypoints_2d":[],"hand_right_keypoints_2d":[],'
+    '"pose_keypoints_3d":[],"face_keypoints_3d":[],"hand_left_keypoints_3d":[],'
+    '"hand_right_keypoints_3d":[]'
+)
 
 
 def frame_name(video: str, index: int) -> str:
@@ -76,8 +78,10 @@ def read_frame(path) -> tuple[list[int], np.ndarray]:
         if not isinstance(vals, list):
             raise ValueError(f"{where} is missing")
         if len(vals) != 3 * N_KEYPOINTS:
-            raise ValueError(f"{where} has {len(vals)} values, expected {3 * N_KEYPOINTS} "
-                             "(18 keypoints x (x, y, confidence), the COCO-18 layout)")
+            raise ValueError(
+                f"{where} has {len(vals)} values, expected {3 * N_KEYPOINTS} "
+                "(18 keypoints x (x, y, confidence), the COCO-18 layout)"
+            )
         if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in vals):
             raise ValueError(f"{where} holds a value that is not a number")
         if not all(math.isfinite(v) for v in vals):
@@ -88,8 +92,9 @@ def read_frame(path) -> tuple[list[int], np.ndarray]:
             raise ValueError(f"{where}: keypoint {j} has negative confidence {kp[j, 2]}")
         out[i] = kp
         pid = person.get("person_id", [-1])
-        ids.append(int(pid[0] if isinstance(pid, list) and pid else pid if isinstance(pid, int)
-                       else -1))
+        ids.append(
+            int(pid[0] if isinstance(pid, list) and pid else pid if isinstance(pid, int) else -1)
+        )
     return ids, out
 
 
@@ -102,8 +107,9 @@ def centroid(kp: np.ndarray) -> np.ndarray:
         return (pts[..., :2] * w[..., None]).sum(-2) / w.sum(-1)[..., None]
 
 
-def _track(frames: list[tuple[list[int], np.ndarray]], max_jump_px: float = 120.0
-           ) -> tuple[list[int], np.ndarray]:
+def _track(
+    frames: list[tuple[list[int], np.ndarray]], max_jump_px: float = 120.0
+) -> tuple[list[int], np.ndarray]:
     """Stack frames into (T, P, 18, 3). People with ids >= 0 are matched by id; untracked
     people (id -1, OpenPose's default) are linked greedily to the nearest centroid of the
     previous frame, a new track starting when none is within ``max_jump_px`` pixels."""
@@ -115,8 +121,11 @@ def _track(frames: list[tuple[list[int], np.ndarray]], max_jump_px: float = 120.
         for pid, kp in zip(ids, kps):
             c = centroid(kp)
             if pid < 0:
-                cands = [(float(np.linalg.norm(c - last[k])), k) for k in last
-                         if k not in used and t - 1 in tracks[k]]
+                cands = [
+                    (float(np.linalg.norm(c - last[k])), k)
+                    for k in last
+                    if k not in used and t - 1 in tracks[k]
+                ]
                 cands = [ck for ck in cands if np.isfinite(ck[0]) and ck[0] < max_jump_px]
                 if cands:
                     pid = min(cands)[1]

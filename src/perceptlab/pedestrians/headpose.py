@@ -50,8 +50,13 @@ def _euler_zyx(R: np.ndarray) -> tuple[float, float, float]:
     return tuple(float(np.degrees(a)) for a in (yaw, pitch, roll))
 
 
-def estimate_head_pose(kp: np.ndarray, K: np.ndarray, min_confidence: float = 0.1,
-                       min_points: int = 4, model=GENERIC_FACE_3D) -> dict | None:
+def estimate_head_pose(
+    kp: np.ndarray,
+    K: np.ndarray,
+    min_confidence: float = 0.1,
+    min_points: int = 4,
+    model=GENERIC_FACE_3D,
+) -> dict | None:
     """Head pose of one person from OpenPose-18 keypoints (18, 3) and intrinsics K (3, 3).
 
     Returns None (see the module's missing-keypoint rule) or a dict: ``forward_cam`` (3,)
@@ -67,16 +72,24 @@ def estimate_head_pose(kp: np.ndarray, K: np.ndarray, min_confidence: float = 0.
     obj = np.array([model[n] for n in names], np.float64)
     img = np.array([kp[FACE_KEYPOINTS[n], :2] for n in names], np.float64)
     try:
-        ok, rvec, tvec = cv2.solvePnP(obj, img, np.asarray(K, np.float64), None,
-                                      flags=cv2.SOLVEPNP_SQPNP)
+        ok, rvec, tvec = cv2.solvePnP(
+            obj, img, np.asarray(K, np.float64), None, flags=cv2.SOLVEPNP_SQPNP
+        )
     except cv2.error:  # SQPNP refuses points that (nearly) coincide: a face a pixel wide
         return None
     if not ok or tvec[2, 0] <= 0:
         return None
     R = cv2.Rodrigues(rvec)[0]
     yaw, pitch, roll = _euler_zyx(_FRONTAL.T @ R)
-    return {"forward_cam": R[:, 0].copy(), "R": R, "t": tvec[:, 0].copy(), "yaw_deg": yaw,
-            "pitch_deg": pitch, "roll_deg": roll, "points_used": len(names)}
+    return {
+        "forward_cam": R[:, 0].copy(),
+        "R": R,
+        "t": tvec[:, 0].copy(),
+        "yaw_deg": yaw,
+        "pitch_deg": pitch,
+        "roll_deg": roll,
+        "points_used": len(names),
+    }
 
 
 def gaze_segment(pose: dict, K: np.ndarray, length_m: float = 0.4) -> np.ndarray:
@@ -99,8 +112,9 @@ def yaw_in_camera_deg(forward_cam: np.ndarray) -> np.ndarray:
     return np.degrees(np.arctan2(f[..., 0], -f[..., 2]))
 
 
-def evaluate_head_pose(clips, K=None, min_confidence: float = 0.1, min_points: int = 4,
-                       stride: int = 2) -> dict:
+def evaluate_head_pose(
+    clips, K=None, min_confidence: float = 0.1, min_points: int = 4, stride: int = 2
+) -> dict:
     """Estimate every ``stride``-th frame's head poses in clips with truth; compare with the
     twin's true facing direction. -> dict of per-estimate errors and coverage."""
     err3d, erryaw, npts, n_total = [], [], [], 0
@@ -119,6 +133,10 @@ def evaluate_head_pose(clips, K=None, min_confidence: float = 0.1, min_points: i
                 d = yaw_in_camera_deg(est["forward_cam"]) - yaw_in_camera_deg(true[t, p])
                 erryaw.append(float(abs((d + 180) % 360 - 180)))
                 npts.append(est["points_used"])
-    return {"direction_error_deg": np.asarray(err3d), "yaw_error_deg": np.asarray(erryaw),
-            "points_used": np.asarray(npts), "n_people": n_total,
-            "coverage": len(err3d) / max(n_total, 1)}
+    return {
+        "direction_error_deg": np.asarray(err3d),
+        "yaw_error_deg": np.asarray(erryaw),
+        "points_used": np.asarray(npts),
+        "n_people": n_total,
+        "coverage": len(err3d) / max(n_total, 1),
+    }

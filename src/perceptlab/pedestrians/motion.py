@@ -39,12 +39,12 @@ class ActionStyle:
 
     action: str
     shape: BodyShape
-    tempo: float = 1.0       # cadence multiplier
-    amplitude: float = 1.0   # joint amplitude multiplier
-    speed: float = 1.0       # speed multiplier
-    phase: float = 0.0       # gait phase at t = 0 (rad)
+    tempo: float = 1.0  # cadence multiplier
+    amplitude: float = 1.0  # joint amplitude multiplier
+    speed: float = 1.0  # speed multiplier
+    phase: float = 0.0  # gait phase at t = 0 (rad)
     look_freq: float = 0.15  # head scan frequency (Hz)
-    look_amp: float = 0.6    # head yaw amplitude (rad)
+    look_amp: float = 0.6  # head yaw amplitude (rad)
     look_pitch: float = 0.15  # head pitch amplitude (rad)
     look_phase: float = 0.0
 
@@ -54,11 +54,18 @@ class ActionStyle:
         if action not in ACTIONS:
             raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
         shape = BodyShape(height=float(rng.uniform(1.5, 1.95)), build=float(rng.uniform(0.85, 1.2)))
-        return cls(action, shape, tempo=float(rng.uniform(0.85, 1.15)),
-                   amplitude=float(rng.uniform(0.8, 1.2)), speed=float(rng.uniform(0.8, 1.2)),
-                   phase=float(rng.uniform(0, 2 * np.pi)), look_freq=float(rng.uniform(0.05, 0.3)),
-                   look_amp=float(rng.uniform(0.1, 1.0)), look_pitch=float(rng.uniform(0.0, 0.35)),
-                   look_phase=float(rng.uniform(0, 2 * np.pi)))
+        return cls(
+            action,
+            shape,
+            tempo=float(rng.uniform(0.85, 1.15)),
+            amplitude=float(rng.uniform(0.8, 1.2)),
+            speed=float(rng.uniform(0.8, 1.2)),
+            phase=float(rng.uniform(0, 2 * np.pi)),
+            look_freq=float(rng.uniform(0.05, 0.3)),
+            look_amp=float(rng.uniform(0.1, 1.0)),
+            look_pitch=float(rng.uniform(0.0, 0.35)),
+            look_phase=float(rng.uniform(0, 2 * np.pi)),
+        )
 
 
 def _head(style: ActionStyle, t: float) -> tuple[float, float]:
@@ -77,10 +84,20 @@ def _gait_pose(style: ActionStyle, t: float, heading: float, start) -> BodyPose:
     dist = v * style.speed * style.shape.height * t
     pos = (start[0] + dist * np.cos(heading), start[1] + dist * np.sin(heading))
     hy, hp = _head(style, t)
-    return BodyPose(position=pos, yaw=heading, torso_pitch=lean * a, head_yaw=hy, head_pitch=hp,
-                    hip_flex=hips, knee_flex=knees, shoulder_flex=arms, shoulder_abd=_ARMS_HANG,
-                    elbow_flex=(elbow, elbow), ground_z=bounce * abs(np.sin(2 * phi)),
-                    torso_yaw=0.08 * a * np.sin(phi))
+    return BodyPose(
+        position=pos,
+        yaw=heading,
+        torso_pitch=lean * a,
+        head_yaw=hy,
+        head_pitch=hp,
+        hip_flex=hips,
+        knee_flex=knees,
+        shoulder_flex=arms,
+        shoulder_abd=_ARMS_HANG,
+        elbow_flex=(elbow, elbow),
+        ground_z=bounce * abs(np.sin(2 * phi)),
+        torso_yaw=0.08 * a * np.sin(phi),
+    )
 
 
 def _skate_pose(style: ActionStyle, t: float, heading: float, start) -> BodyPose:
@@ -99,10 +116,20 @@ def _skate_pose(style: ActionStyle, t: float, heading: float, start) -> BodyPose
     dist = speed * t
     pos = (start[0] + dist * np.cos(heading), start[1] + dist * np.sin(heading))
     hy, hp = _head(style, t)
-    return BodyPose(position=pos, yaw=yaw, torso_yaw=-0.6 * (1.0 - s), torso_pitch=0.1 + 0.15 * s,
-                    head_yaw=hy + 0.5 * (1.0 - s), head_pitch=hp, hip_flex=hips, knee_flex=knees,
-                    shoulder_flex=(0.1 * s, -0.2 * s), shoulder_abd=(_OUT * 0.35, _OUT * 0.35),
-                    elbow_flex=(0.3, 0.3), ground_z=0.1)
+    return BodyPose(
+        position=pos,
+        yaw=yaw,
+        torso_yaw=-0.6 * (1.0 - s),
+        torso_pitch=0.1 + 0.15 * s,
+        head_yaw=hy + 0.5 * (1.0 - s),
+        head_pitch=hp,
+        hip_flex=hips,
+        knee_flex=knees,
+        shoulder_flex=(0.1 * s, -0.2 * s),
+        shoulder_abd=(_OUT * 0.35, _OUT * 0.35),
+        elbow_flex=(0.3, 0.3),
+        ground_z=0.1,
+    )
 
 
 def action_pose(style: ActionStyle, t: float, heading: float = 0.0, start=(0.0, 0.0)) -> BodyPose:
@@ -120,19 +147,34 @@ def action_pose(style: ActionStyle, t: float, heading: float = 0.0, start=(0.0, 
     sway = 0.03 * np.sin(2 * np.pi * 0.3 * style.tempo * t + style.phase)
     if act == "standing":
         shift = 0.08 * style.amplitude * np.sin(2 * np.pi * 0.12 * t + style.phase)
-        return BodyPose(position=tuple(start), yaw=heading, torso_pitch=sway, head_yaw=hy,
-                        head_pitch=hp, hip_abd=(_OUT * (0.05 + shift), _OUT * (0.05 - shift)),
-                        knee_flex=(0.05 + max(shift, 0), 0.05 + max(-shift, 0)),
-                        shoulder_flex=(0.05, 0.05), shoulder_abd=_ARMS_HANG,
-                        elbow_flex=(0.15, 0.15))
+        return BodyPose(
+            position=tuple(start),
+            yaw=heading,
+            torso_pitch=sway,
+            head_yaw=hy,
+            head_pitch=hp,
+            hip_abd=(_OUT * (0.05 + shift), _OUT * (0.05 - shift)),
+            knee_flex=(0.05 + max(shift, 0), 0.05 + max(-shift, 0)),
+            shoulder_flex=(0.05, 0.05),
+            shoulder_abd=_ARMS_HANG,
+            elbow_flex=(0.15, 0.15),
+        )
     if act == "sitting":
         seat = 0.26 * style.shape.height * (0.95 + 0.1 * style.amplitude)
         fidget = 0.1 * np.sin(2 * np.pi * 0.2 * t + style.phase)
-        return BodyPose(position=tuple(start), yaw=heading, torso_pitch=-0.1 + sway,
-                        head_yaw=hy, head_pitch=hp, hip_flex=(1.45 + fidget, 1.45 - fidget),
-                        knee_flex=(1.5, 1.5), shoulder_flex=(0.5, 0.5), shoulder_abd=_ARMS_HANG,
-                        elbow_flex=(0.9, 0.9),
-                        pelvis_height=seat)
+        return BodyPose(
+            position=tuple(start),
+            yaw=heading,
+            torso_pitch=-0.1 + sway,
+            head_yaw=hy,
+            head_pitch=hp,
+            hip_flex=(1.45 + fidget, 1.45 - fidget),
+            knee_flex=(1.5, 1.5),
+            shoulder_flex=(0.5, 0.5),
+            shoulder_abd=_ARMS_HANG,
+            elbow_flex=(0.9, 0.9),
+            pelvis_height=seat,
+        )
     raise ValueError(f"action must be one of {ACTIONS}, got {act!r}")
 
 

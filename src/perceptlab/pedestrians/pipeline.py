@@ -37,8 +37,9 @@ class PipelineModels:
     device: str = "cpu"
 
 
-def build_models(state_dict=None, tiny: bool = False, seed: int = 0,
-                 image_size=IMAGE_SIZE, K=None) -> PipelineModels:
+def build_models(
+    state_dict=None, tiny: bool = False, seed: int = 0, image_size=IMAGE_SIZE, K=None
+) -> PipelineModels:
     """ST-GCN (full stack, or the tiny one) with trained weights ``state_dict`` or random
     ones drawn with ``seed``, in eval mode, wrapped for :func:`run_pipeline`."""
     torch.manual_seed(seed)
@@ -57,22 +58,27 @@ def build_frame(n_pedestrians: int, seed: int = 0, n_frames: int = 20):
         return np.zeros((0, n_frames, 18, 3)), [], None
     rng = np.random.default_rng(seed)
     acts = [str(a) for a in rng.choice(ACTIONS, size=n_pedestrians)]
-    cap = simulate(acts, rng, n_frames, spread=0.0 if n_pedestrians == 1 else 2.5,
-                   distance=(5.0, 10.0))
+    cap = simulate(
+        acts, rng, n_frames, spread=0.0 if n_pedestrians == 1 else 2.5, distance=(5.0, 10.0)
+    )
     return np.moveaxis(cap.keypoints, 1, 0), cap.person_ids, cap
 
 
 def _head_record(pose: dict | None) -> dict | None:
     if pose is None:
         return None
-    return {"yaw_deg": round(pose["yaw_deg"], 1), "pitch_deg": round(pose["pitch_deg"], 1),
-            "roll_deg": round(pose["roll_deg"], 1),
-            "direction_cam": [round(float(v), 3) for v in pose["forward_cam"]],
-            "points_used": pose["points_used"]}
+    return {
+        "yaw_deg": round(pose["yaw_deg"], 1),
+        "pitch_deg": round(pose["pitch_deg"], 1),
+        "roll_deg": round(pose["roll_deg"], 1),
+        "direction_cam": [round(float(v), 3) for v in pose["forward_cam"]],
+        "points_used": pose["points_used"],
+    }
 
 
-def run_pipeline(frame_keypoints, models: PipelineModels, batched: bool = True, ids=None,
-                 holistic: bool = False) -> list[dict]:
+def run_pipeline(
+    frame_keypoints, models: PipelineModels, batched: bool = True, ids=None, holistic: bool = False
+) -> list[dict]:
     """Keypoint tracks (P, T, 18, 3) -> one record per pedestrian (Figure 5.9).
 
     Action: ST-GCN on each pedestrian's track, all P in one batch (``batched``) or one
@@ -97,8 +103,9 @@ def run_pipeline(frame_keypoints, models: PipelineModels, batched: bool = True, 
     elif batched:
         probs = predict_proba(model, person_samples(kp), device=dev)
     else:
-        probs = np.concatenate([predict_proba(model, person_samples(kp[p:p + 1]), device=dev)
-                                for p in range(P)])
+        probs = np.concatenate(
+            [predict_proba(model, person_samples(kp[p : p + 1]), device=dev) for p in range(P)]
+        )
     K_head = camera_matrix(models.image_size)
     K_metric = K_head if models.K is None else np.asarray(models.K)
     pairs = pair_distances(kp, K_metric, models.torso_prior_m)
@@ -110,14 +117,25 @@ def run_pipeline(frame_keypoints, models: PipelineModels, batched: bool = True, 
                 continue
             other = ids[d["j"] if d["i"] == p else d["i"]]
             metres = d["metric_m"]
-            dists.append({"to": other, "metric_m": None if not np.isfinite(metres) else
-                          round(metres, 2), "image_plane_m": None if not np.isfinite(
-                              d["image_plane_m"]) else round(d["image_plane_m"], 2),
-                          "text": f"Distance between Person ID {ids[p]} and Person {other} is "
-                                  + (f"{metres:.2f}m" if np.isfinite(metres) else "unknown")})
+            dists.append(
+                {
+                    "to": other,
+                    "metric_m": None if not np.isfinite(metres) else round(metres, 2),
+                    "image_plane_m": None
+                    if not np.isfinite(d["image_plane_m"])
+                    else round(d["image_plane_m"], 2),
+                    "text": f"Distance between Person ID {ids[p]} and Person {other} is "
+                    + (f"{metres:.2f}m" if np.isfinite(metres) else "unknown"),
+                }
+            )
         k = int(probs[p].argmax())
-        records.append({"id": ids[p], "action": models.actions[k],
-                        "action_score": round(float(probs[p, k]), 3),
-                        "head_direction": _head_record(estimate_head_pose(kp[p, -1], K_head)),
-                        "distances": dists})
+        records.append(
+            {
+                "id": ids[p],
+                "action": models.actions[k],
+                "action_score": round(float(probs[p, k]), 3),
+                "head_direction": _head_record(estimate_head_pose(kp[p, -1], K_head)),
+                "distances": dists,
+            }
+        )
     return records

@@ -43,8 +43,14 @@ def plot_partitions(roots=(3, 12)):
     for r in roots:
         for k in range(3):
             for v in np.flatnonzero(A[k, :, r]):
-                ax.plot(*xy[v], "o", ms=10 if v != r else 13, color=_SUBSET_COLORS[k],
-                        mfc="none" if v != r else _SUBSET_COLORS[k], mew=2)
+                ax.plot(
+                    *xy[v],
+                    "o",
+                    ms=10 if v != r else 13,
+                    color=_SUBSET_COLORS[k],
+                    mfc="none" if v != r else _SUBSET_COLORS[k],
+                    mew=2,
+                )
     for k in range(3):
         ax.plot([], [], "o", color=_SUBSET_COLORS[k], label=SUBSETS[k])
     ax.set_aspect("equal")
@@ -94,8 +100,15 @@ def plot_confusion(C: np.ndarray, names):
     ax.imshow(C / rows, cmap="Blues", vmin=0, vmax=1)
     for i in range(len(names)):
         for j in range(len(names)):
-            ax.text(j, i, int(C[i, j]), ha="center", va="center", fontsize=8,
-                    color="white" if C[i, j] / rows[i, 0] > 0.5 else "black")
+            ax.text(
+                j,
+                i,
+                int(C[i, j]),
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="white" if C[i, j] / rows[i, 0] > 0.5 else "black",
+            )
     ax.set_xticks(range(len(names)), names, rotation=40, ha="right")
     ax.set_yticks(range(len(names)), names)
     ax.set_xlabel("predicted")
@@ -104,8 +117,9 @@ def plot_confusion(C: np.ndarray, names):
     return fig
 
 
-def plot_annotated_frame(people: np.ndarray, records: list[dict], image_size, head_poses,
-                         K: np.ndarray, title: str = ""):
+def plot_annotated_frame(
+    people: np.ndarray, records: list[dict], image_size, head_poses, K: np.ndarray, title: str = ""
+):
     """Figure 5.4/5.9 in one: the frame's skeletons (P, 18, 3) with id and action, the gaze
     direction where the head pose is known, and the distances between centroids."""
     import matplotlib.pyplot as plt
@@ -132,12 +146,22 @@ def plot_annotated_frame(people: np.ndarray, records: list[dict], image_size, he
         draw_skeleton(ax, kp[:, :2], kp[:, 2], color=cols[i])
         top = kp[kp[:, 2] > 0, :2]
         if len(top):
-            ax.text(top[:, 0].min(), top[:, 1].min() - 8, f"ID {r['id']}: {r['action']}",
-                    color=cols[i], fontsize=9, weight="bold")
+            ax.text(
+                top[:, 0].min(),
+                top[:, 1].min() - 8,
+                f"ID {r['id']}: {r['action']}",
+                color=cols[i],
+                fontsize=9,
+                weight="bold",
+            )
         if head_poses[i] is not None:
             seg = gaze_segment(head_poses[i], K)
-            ax.annotate("", xy=seg[1], xytext=seg[0],
-                        arrowprops={"arrowstyle": "->", "color": "yellow", "lw": 1.8})
+            ax.annotate(
+                "",
+                xy=seg[1],
+                xytext=seg[0],
+                arrowprops={"arrowstyle": "->", "color": "yellow", "lw": 1.8},
+            )
     seen = people[..., 2] > 0 if len(people) else np.zeros((0, 18), bool)
     if seen.any():  # zoom on the people, keeping the image's aspect ratio
         pts = people[seen][:, :2]
@@ -183,8 +207,10 @@ def plot_action_gallery(clips, actions, frames_shown: int = 5):
 
     fig, axes = plt.subplots(1, len(actions), figsize=(2.4 * len(actions), 3.4))
     for ax, act in zip(np.atleast_1d(axes), actions):
-        clip = next((c for c in clips if c.actions and c.actions[0] == act
-                     and c.keypoints.shape[1] == 1), None)
+        clip = next(
+            (c for c in clips if c.actions and c.actions[0] == act and c.keypoints.shape[1] == 1),
+            None,
+        )
         ax.set_title(act, fontsize=9)
         ax.axis("off")
         if clip is None:

@@ -23,10 +23,14 @@ TORSO_PRIOR_M = 0.50
 
 # Figure 5.7: (video, pair) -> (GT m, P m, printed accuracy %)
 THESIS_FIGURE_5_7 = {
-    ("Video 1", "AB"): (1.74, 1.58, 90.8), ("Video 1", "AC"): (1.98, 1.67, 84.3),
-    ("Video 1", "BC"): (2.56, 3.24, 73.4), ("Video 2", "AB"): (2.00, 1.60, 80.0),
-    ("Video 2", "AC"): (1.98, 2.32, 82.8), ("Video 2", "BC"): (2.47, 0.79, 31.6),
-    ("Video 3", "AB"): (1.74, 0.78, 44.5), ("Video 3", "AC"): (2.47, 1.50, 35.3),
+    ("Video 1", "AB"): (1.74, 1.58, 90.8),
+    ("Video 1", "AC"): (1.98, 1.67, 84.3),
+    ("Video 1", "BC"): (2.56, 3.24, 73.4),
+    ("Video 2", "AB"): (2.00, 1.60, 80.0),
+    ("Video 2", "AC"): (1.98, 2.32, 82.8),
+    ("Video 2", "BC"): (2.47, 0.79, 31.6),
+    ("Video 3", "AB"): (1.74, 0.78, 44.5),
+    ("Video 3", "AC"): (2.47, 1.50, 35.3),
     ("Video 3", "BC"): (1.42, 0.80, 56.3),
 }
 THESIS_PRINTED_PAIR_MEANS = {"AB": 71.8, "AC": 67.5, "BC": 53.8}
@@ -52,20 +56,37 @@ def recompute_figure_5_7() -> dict:
     rows = []
     for (video, pair), (gt, p, printed) in THESIS_FIGURE_5_7.items():
         rec = 100 * float(thesis_accuracy(gt, p))
-        rows.append({"video": video, "pair": pair, "gt_m": gt, "p_m": p, "printed_pct": printed,
-                     "recomputed_pct": rec, "agrees": abs(rec - printed) <= 0.05 + 1e-9})
+        rows.append(
+            {
+                "video": video,
+                "pair": pair,
+                "gt_m": gt,
+                "p_m": p,
+                "printed_pct": printed,
+                "recomputed_pct": rec,
+                "agrees": abs(rec - printed) <= 0.05 + 1e-9,
+            }
+        )
     pairs = sorted({r["pair"] for r in rows})
-    per_pair = {k: {"printed": float(np.mean([r["printed_pct"] for r in rows if r["pair"] == k])),
-                    "recomputed": float(np.mean([r["recomputed_pct"] for r in rows
-                                                 if r["pair"] == k]))} for k in pairs}
-    return {"rows": rows, "per_pair": per_pair,
-            "printed_mean": float(np.mean([r["printed_pct"] for r in rows])),
-            "recomputed_mean": float(np.mean([r["recomputed_pct"] for r in rows])),
-            "mae_m": float(np.mean([abs(r["gt_m"] - r["p_m"]) for r in rows]))}
+    per_pair = {
+        k: {
+            "printed": float(np.mean([r["printed_pct"] for r in rows if r["pair"] == k])),
+            "recomputed": float(np.mean([r["recomputed_pct"] for r in rows if r["pair"] == k])),
+        }
+        for k in pairs
+    }
+    return {
+        "rows": rows,
+        "per_pair": per_pair,
+        "printed_mean": float(np.mean([r["printed_pct"] for r in rows])),
+        "recomputed_mean": float(np.mean([r["recomputed_pct"] for r in rows])),
+        "mae_m": float(np.mean([abs(r["gt_m"] - r["p_m"]) for r in rows])),
+    }
 
 
-def person_geometry(tracks: np.ndarray, K: np.ndarray, torso_prior_m: float = TORSO_PRIOR_M
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def person_geometry(
+    tracks: np.ndarray, K: np.ndarray, torso_prior_m: float = TORSO_PRIOR_M
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """From pedestrian tracks (P, T, 18, 3), the last frame being "now":
 
     centroids (P, 2) px in the last frame, metres-per-pixel (P,) from the median torso
@@ -75,18 +96,32 @@ def person_geometry(tracks: np.ndarray, K: np.ndarray, torso_prior_m: float = TO
     tracks = np.asarray(tracks, float)
     c = centroid(tracks[:, -1])
     with np.errstate(all="ignore"):
-        l_px = np.array([np.nanmedian(torso_length_px(t)) if np.isfinite(torso_length_px(t)).any()
-                         else np.nan for t in tracks]) if len(tracks) else np.zeros(0)
+        l_px = (
+            np.array(
+                [
+                    np.nanmedian(torso_length_px(t))
+                    if np.isfinite(torso_length_px(t)).any()
+                    else np.nan
+                    for t in tracks
+                ]
+            )
+            if len(tracks)
+            else np.zeros(0)
+        )
     mpp = torso_prior_m / l_px
     f = 0.5 * (K[0, 0] + K[1, 1])
     z = f * mpp
-    xyz = np.stack([(c[:, 0] - K[0, 2]) / K[0, 0] * z, (c[:, 1] - K[1, 2]) / K[1, 1] * z, z], -1) \
-        if len(tracks) else np.zeros((0, 3))
+    xyz = (
+        np.stack([(c[:, 0] - K[0, 2]) / K[0, 0] * z, (c[:, 1] - K[1, 2]) / K[1, 1] * z, z], -1)
+        if len(tracks)
+        else np.zeros((0, 3))
+    )
     return c, mpp, xyz
 
 
-def pair_distances(tracks: np.ndarray, K: np.ndarray, torso_prior_m: float = TORSO_PRIOR_M
-                   ) -> list[dict]:
+def pair_distances(
+    tracks: np.ndarray, K: np.ndarray, torso_prior_m: float = TORSO_PRIOR_M
+) -> list[dict]:
     """All pairs (i < j) of pedestrian tracks -> [{"i", "j", "image_px", "image_plane_m",
     "metric_m"}]; NaN where a person lacks a centroid or torso. No pairs for P < 2."""
     c, mpp, xyz = person_geometry(tracks, K, torso_prior_m)
@@ -94,14 +129,21 @@ def pair_distances(tracks: np.ndarray, K: np.ndarray, torso_prior_m: float = TOR
     for i in range(len(c)):
         for j in range(i + 1, len(c)):
             px = float(np.linalg.norm(c[i] - c[j]))
-            out.append({"i": i, "j": j, "image_px": px,
-                        "image_plane_m": px * float(np.mean([mpp[i], mpp[j]])),
-                        "metric_m": float(np.linalg.norm(xyz[i] - xyz[j]))})
+            out.append(
+                {
+                    "i": i,
+                    "j": j,
+                    "image_px": px,
+                    "image_plane_m": px * float(np.mean([mpp[i], mpp[j]])),
+                    "metric_m": float(np.linalg.norm(xyz[i] - xyz[j])),
+                }
+            )
     return out
 
 
-def ground_positions(people: np.ndarray, K: np.ndarray, T_cw: np.ndarray,
-                     ankle_height_m: float = 0.07) -> np.ndarray:
+def ground_positions(
+    people: np.ndarray, K: np.ndarray, T_cw: np.ndarray, ankle_height_m: float = 0.07
+) -> np.ndarray:
     """Floor positions (P, 2) in world metres of people (P, 18, 3): the mean of the detected
     ankles (keypoints 10, 13) cast onto the plane ``z = ankle_height_m`` (the ankle joint
     stands about 7 cm above the sole); NaN without ankles or when the ray does not reach
@@ -121,8 +163,9 @@ def ground_positions(people: np.ndarray, K: np.ndarray, T_cw: np.ndarray,
     return pts
 
 
-def evaluate_proximity(clips, K=None, window: int = 10, stride: int = 5,
-                       torso_prior_m: float = TORSO_PRIOR_M) -> dict:
+def evaluate_proximity(
+    clips, K=None, window: int = 10, stride: int = 5, torso_prior_m: float = TORSO_PRIOR_M
+) -> dict:
     """Both methods against the twin's true floor distances (between true centroids,
     horizontally, as a tape on the floor measures), every ``stride`` frames, each using the
     last ``window`` frames of the tracks. ``K`` None: the clip's own intrinsics (a robot
@@ -137,7 +180,7 @@ def evaluate_proximity(clips, K=None, window: int = 10, stride: int = 5,
         for t in range(window - 1, c.keypoints.shape[0], stride):
             cen = c.truth["centroid_world"][t]
             floor = ground_positions(c.keypoints[t], Kc, np.asarray(c.truth["T_cw"]))
-            for d in pair_distances(tracks[:, t - window + 1:t + 1], Kc, torso_prior_m):
+            for d in pair_distances(tracks[:, t - window + 1 : t + 1], Kc, torso_prior_m):
                 g = float(np.linalg.norm(floor[d["i"]] - floor[d["j"]]))
                 if not all(np.isfinite([d["image_plane_m"], d["metric_m"], g])):
                     continue
@@ -145,5 +188,9 @@ def evaluate_proximity(clips, K=None, window: int = 10, stride: int = 5,
                 img.append(d["image_plane_m"])
                 met.append(d["metric_m"])
                 gnd.append(g)
-    return {"gt": np.asarray(gt), "image_plane": np.asarray(img), "metric": np.asarray(met),
-            "ground_plane": np.asarray(gnd)}
+    return {
+        "gt": np.asarray(gt),
+        "image_plane": np.asarray(img),
+        "metric": np.asarray(met),
+        "ground_plane": np.asarray(gnd),
+    }

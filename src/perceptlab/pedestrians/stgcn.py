@@ -40,25 +40,41 @@ class STGCNBlock(nn.Module):
     ``stride`` over time, BN and dropout; plus a residual path (identity, or a strided 1x1
     convolution with BN where the shape changes); ReLU at the end."""
 
-    def __init__(self, in_channels: int, out_channels: int, num_subsets: int = 3,
-                 stride: int = 1, temporal_kernel: int = 9, dropout: float = 0.0,
-                 residual: bool = True):
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        num_subsets: int = 3,
+        stride: int = 1,
+        temporal_kernel: int = 9,
+        dropout: float = 0.0,
+        residual: bool = True,
+    ):
         super().__init__()
         if temporal_kernel % 2 != 1:
             raise ValueError(f"temporal_kernel must be odd, got {temporal_kernel}")
         self.gcn = GraphConv(in_channels, out_channels, num_subsets)
         self.tcn = nn.Sequential(
-            nn.BatchNorm2d(out_channels), nn.ReLU(inplace=True),
-            nn.Conv2d(out_channels, out_channels, (temporal_kernel, 1), (stride, 1),
-                      (temporal_kernel // 2, 0)),
-            nn.BatchNorm2d(out_channels), nn.Dropout(dropout))
+            nn.BatchNorm2d(out_channels),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(
+                out_channels,
+                out_channels,
+                (temporal_kernel, 1),
+                (stride, 1),
+                (temporal_kernel // 2, 0),
+            ),
+            nn.BatchNorm2d(out_channels),
+            nn.Dropout(dropout),
+        )
         if not residual:
             self.residual = None
         elif in_channels == out_channels and stride == 1:
             self.residual = nn.Identity()
         else:
             self.residual = nn.Sequential(
-                nn.Conv2d(in_channels, out_channels, 1, (stride, 1)), nn.BatchNorm2d(out_channels))
+                nn.Conv2d(in_channels, out_channels, 1, (stride, 1)), nn.BatchNorm2d(out_channels)
+            )
 
     def forward(self, x: torch.Tensor, A: torch.Tensor) -> torch.Tensor:
         y = self.tcn(self.gcn(x, A))
@@ -77,9 +93,17 @@ class STGCN(nn.Module):
     so M may differ between training and inference).
     """
 
-    def __init__(self, num_classes: int, in_channels: int = 3, channels=FULL_CHANNELS,
-                 strides=FULL_STRIDES, A=None, temporal_kernel: int = 9, dropout: float = 0.5,
-                 edge_importance: bool = True):
+    def __init__(
+        self,
+        num_classes: int,
+        in_channels: int = 3,
+        channels=FULL_CHANNELS,
+        strides=FULL_STRIDES,
+        A=None,
+        temporal_kernel: int = 9,
+        dropout: float = 0.5,
+        edge_importance: bool = True,
+    ):
         super().__init__()
         if len(channels) != len(strides):
             raise ValueError(f"channels ({len(channels)}) and strides ({len(strides)}) differ")
@@ -89,12 +113,16 @@ class STGCN(nn.Module):
         self.data_bn = nn.BatchNorm1d(in_channels * v)
         blocks, c_in = [], in_channels
         for i, (c, s) in enumerate(zip(channels, strides)):
-            blocks.append(STGCNBlock(c_in, c, k, s, temporal_kernel, 0.0 if i == 0 else dropout,
-                                     residual=i > 0))
+            blocks.append(
+                STGCNBlock(
+                    c_in, c, k, s, temporal_kernel, 0.0 if i == 0 else dropout, residual=i > 0
+                )
+            )
             c_in = c
         self.blocks = nn.ModuleList(blocks)
         self.edge_importance = nn.ParameterList(
-            [nn.Parameter(torch.ones_like(A), requires_grad=edge_importance) for _ in blocks])
+            [nn.Parameter(torch.ones_like(A), requires_grad=edge_importance) for _ in blocks]
+        )
         self.fc = nn.Linear(c_in, num_classes)
 
     @classmethod

@@ -14,10 +14,20 @@ from pathlib import Path
 
 from perceptlab.pedestrians.clips import generate_twin, write_dataset
 
-TINY_CONFIG = {"version": 1, "per_action": {"train": 6, "val": 2}, "n_scenes": 4,
-               "people": [3, 4], "n_frames": 20}
-FULL_CONFIG = {"version": 1, "per_action": {"train": 20, "val": 8}, "n_scenes": 24,
-               "people": [2, 5], "n_frames": 20}
+TINY_CONFIG = {
+    "version": 1,
+    "per_action": {"train": 6, "val": 2},
+    "n_scenes": 4,
+    "people": [3, 4],
+    "n_frames": 20,
+}
+FULL_CONFIG = {
+    "version": 1,
+    "per_action": {"train": 20, "val": 8},
+    "n_scenes": 24,
+    "people": [2, 5],
+    "n_frames": 20,
+}
 
 
 def write_stubs(out_dir: Path, seed: int = 0) -> Path:

@@ -24,18 +24,45 @@ from perceptlab.sim.camera import PinholeCamera
 IMAGE_SIZE = (640, 480)
 HFOV_DEG = 70.0
 FPS = 10.0
-_FACE = {name: OPENPOSE18.index(name) for name in
-         ("nose", "right_eye", "left_eye", "right_ear", "left_ear")}
+_FACE = {
+    name: OPENPOSE18.index(name)
+    for name in ("nose", "right_eye", "left_eye", "right_ear", "left_ear")
+}
 # a face point is seen when its outward normal is turned at least this far towards the camera
-_FACE_VISIBLE_DOT = {"nose": 0.3, "right_eye": 0.1, "left_eye": 0.1, "right_ear": 0.2,
-                     "left_ear": 0.2}
+_FACE_VISIBLE_DOT = {
+    "nose": 0.3,
+    "right_eye": 0.1,
+    "left_eye": 0.1,
+    "right_ear": 0.2,
+    "left_ear": 0.2,
+}
 
 
 # COCO keypoint-similarity constants (per-keypoint spread of human annotations, Lin et al.
 # 2014) in OpenPose-18 order, the neck taking the shoulders' value: face points are found
 # about three times more precisely than hips, and the twin's detector errs the same way.
-_COCO_SIGMAS = np.array([0.026, 0.079, 0.079, 0.072, 0.062, 0.079, 0.072, 0.062, 0.107, 0.087,
-                         0.089, 0.107, 0.087, 0.089, 0.025, 0.025, 0.035, 0.035])
+_COCO_SIGMAS = np.array(
+    [
+        0.026,
+        0.079,
+        0.079,
+        0.072,
+        0.062,
+        0.079,
+        0.072,
+        0.062,
+        0.107,
+        0.087,
+        0.089,
+        0.107,
+        0.087,
+        0.089,
+        0.025,
+        0.025,
+        0.035,
+        0.035,
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -95,8 +122,13 @@ def _face_visibility(j: dict, eye_w: np.ndarray) -> dict[str, bool]:
     return out
 
 
-def observe(joints_seq: list[list[dict]], camera: PinholeCamera, T_cw: np.ndarray,
-            rng: np.random.Generator, noise: DetectorNoise = DetectorNoise()) -> np.ndarray:
+def observe(
+    joints_seq: list[list[dict]],
+    camera: PinholeCamera,
+    T_cw: np.ndarray,
+    rng: np.random.Generator,
+    noise: DetectorNoise = DetectorNoise(),
+) -> np.ndarray:
     """Detector-like 2D keypoints (T, P, 18, 3) from 3D joints ``joints_seq[t][p]``."""
     T, P = len(joints_seq), len(joints_seq[0]) if joints_seq else 0
     out = np.zeros((T, P, 18, 3))
@@ -124,10 +156,18 @@ def observe(joints_seq: list[list[dict]], camera: PinholeCamera, T_cw: np.ndarra
     return out
 
 
-def simulate(actions: list[str], rng: np.random.Generator, n_frames: int, *,
-             fps: float = FPS, spread: float = 0.0, distance: tuple[float, float] = (4.0, 12.0),
-             noise: DetectorNoise = DetectorNoise(), image_size=IMAGE_SIZE,
-             hfov_deg: float = HFOV_DEG) -> Capture:
+def simulate(
+    actions: list[str],
+    rng: np.random.Generator,
+    n_frames: int,
+    *,
+    fps: float = FPS,
+    spread: float = 0.0,
+    distance: tuple[float, float] = (4.0, 12.0),
+    noise: DetectorNoise = DetectorNoise(),
+    image_size=IMAGE_SIZE,
+    hfov_deg: float = HFOV_DEG,
+) -> Capture:
     """One clip of ``len(actions)`` people (one action each) seen by one camera.
 
     People start within ``spread`` metres of the origin (a single person: near it) with
@@ -155,13 +195,29 @@ def simulate(actions: list[str], rng: np.random.Generator, n_frames: int, *,
     longest = max(travel_speed(s) * duration for s in styles)
     d = rng.uniform(*distance) + spread + 0.6 * longest
     T_cw = _camera_pose(rng, d)
-    joints_seq = [[body_joints(s.shape, action_pose(s, t / fps, h, p0))
-                   for s, h, p0 in zip(styles, headings, starts)] for t in range(n_frames)]
+    joints_seq = [
+        [
+            body_joints(s.shape, action_pose(s, t / fps, h, p0))
+            for s, h, p0 in zip(styles, headings, starts)
+        ]
+        for t in range(n_frames)
+    ]
     kp = observe(joints_seq, cam, T_cw, rng, noise)
     R = T_cw[:3, :3]
     fwd = np.array([[(j["nose"] - j["head"]) @ R.T for j in row] for row in joints_seq])
     fwd /= np.linalg.norm(fwd, axis=-1, keepdims=True)
-    cen = np.array([[(j["neck"] + j["left_hip"] + j["right_hip"]) / 3 for j in row]
-                    for row in joints_seq])
-    return Capture(kp, list(actions), list(range(len(actions))), cam.K, tuple(image_size), T_cw,
-                   fwd, cen, [s.shape.height for s in styles], fps)
+    cen = np.array(
+        [[(j["neck"] + j["left_hip"] + j["right_hip"]) / 3 for j in row] for row in joints_seq]
+    )
+    return Capture(
+        kp,
+        list(actions),
+        list(range(len(actions))),
+        cam.K,
+        tuple(image_size),
+        T_cw,
+        fwd,
+        cen,
+        [s.shape.height for s in styles],
+        fps,
+    )

@@ -40,17 +40,22 @@ def stack_records(records: list[PatchRecord], size: tuple[int, int]) -> dict[str
     if not records:
         raise ValueError("stack_records: no records")
     x = np.stack([preprocess(r.depth_mm, r.mask, size) for r in records])[:, None]
-    return {"x": torch.from_numpy(x),
-            "person": torch.tensor([r.is_person for r in records], dtype=torch.int64),
-            "posture": torch.tensor([r.posture for r in records], dtype=torch.int64),
-            "orientation": torch.tensor([r.orientation_deg for r in records],
-                                        dtype=torch.float32)}
+    return {
+        "x": torch.from_numpy(x),
+        "person": torch.tensor([r.is_person for r in records], dtype=torch.int64),
+        "posture": torch.tensor([r.posture for r in records], dtype=torch.int64),
+        "orientation": torch.tensor([r.orientation_deg for r in records], dtype=torch.float32),
+    }
 
 
 def task_counts(records_by_split: dict[str, list[PatchRecord]]) -> dict[str, dict[str, int]]:
     """Labelled patches per task and split (paper Fig. 2 left)."""
-    out: dict[str, dict[str, int]] = {"orientation": {}, "posture": {}, "person": {},
-                                      "non-person": {}}
+    out: dict[str, dict[str, int]] = {
+        "orientation": {},
+        "posture": {},
+        "person": {},
+        "non-person": {},
+    }
     for split, recs in records_by_split.items():
         out["orientation"][split] = sum(r.orientation_deg == r.orientation_deg for r in recs)
         out["posture"][split] = sum(r.posture >= 0 for r in recs)
@@ -124,8 +129,9 @@ class MixedLoader:
         g = self.generator
         perms = [g_idx[torch.randperm(len(g_idx), generator=g).numpy()] for g_idx in self.groups]
         for b in range(self.n_batches):
-            idx = np.concatenate([p[(b * q + np.arange(q)) % len(p)]
-                                  for p, q in zip(perms, self.quota)])
+            idx = np.concatenate(
+                [p[(b * q + np.arange(q)) % len(p)] for p, q in zip(perms, self.quota)]
+            )
             batch = subset(self.data, idx)
             if self.flip:
                 batch = flip_batch(batch, torch.rand(len(idx), generator=g) < 0.5)

@@ -38,7 +38,10 @@ def run(quick: bool = False) -> dict:
             t0 = time.perf_counter()
             proposer.propose(fr.depth, plane_from_pose(fr.T_cw))
             known.append(time.perf_counter() - t0)
-    return {"proposal_ms_per_frame_512x424_1core": round(1000 * float(np.median(times)), 2),
-            "proposal_ms_known_plane": round(1000 * float(np.median(known)), 2),
-            "proposals_per_frame": float(np.mean(n_props)), "frames": len(frames),
-            "paper_ms": 4.0}
+    return {
+        "proposal_ms_per_frame_512x424_1core": round(1000 * float(np.median(times)), 2),
+        "proposal_ms_known_plane": round(1000 * float(np.median(known)), 2),
+        "proposals_per_frame": float(np.mean(n_props)),
+        "frames": len(frames),
+        "paper_ms": 4.0,
+    }

@@ -12,8 +12,11 @@ from perceptlab.metrics import angular_mae_deg, balanced_accuracy, det_curve, f1
 from perceptlab.person.batches import eval_batches, preprocess, task_mask
 
 # validation key and direction of each task's metric
-TASK_METRIC = {"orientation": ("orientation_mae_deg", "min"), "posture": ("posture_bacc", "max"),
-               "person": ("person_f1", "max")}
+TASK_METRIC = {
+    "orientation": ("orientation_mae_deg", "min"),
+    "posture": ("posture_bacc", "max"),
+    "person": ("person_f1", "max"),
+}
 
 
 @torch.no_grad()
@@ -31,7 +34,8 @@ def predict(model, data, device="cpu", batch_size: int = 256) -> dict[str, np.nd
         if "orientation" in out:
             o = out["orientation"]
             parts.setdefault("orientation_deg", []).append(
-                torch.remainder(torch.rad2deg(torch.atan2(o[:, 1], o[:, 0])), 360.0))
+                torch.remainder(torch.rad2deg(torch.atan2(o[:, 1], o[:, 0])), 360.0)
+            )
     res = {k: torch.cat(v).cpu().numpy() for k, v in parts.items()}
     if "posture_prob" in res:
         res["posture_pred"] = res["posture_prob"].argmax(1)
@@ -52,16 +56,19 @@ def task_metrics(pred: dict, data, threshold: float = 0.5) -> dict[str, float]:
     if "orientation_deg" in pred:
         sel = task_mask(data, "orientation").numpy()
         if sel.any():
-            m["orientation_mae_deg"] = angular_mae_deg(pred["orientation_deg"][sel],
-                                                       data["orientation"].numpy()[sel])
+            m["orientation_mae_deg"] = angular_mae_deg(
+                pred["orientation_deg"][sel], data["orientation"].numpy()[sel]
+            )
     if "posture_pred" in pred:
         sel = task_mask(data, "posture").numpy()
         if sel.any():
-            m["posture_bacc"] = balanced_accuracy(data["posture"].numpy()[sel],
-                                                  pred["posture_pred"][sel], labels=[0, 1, 2])
+            m["posture_bacc"] = balanced_accuracy(
+                data["posture"].numpy()[sel], pred["posture_pred"][sel], labels=[0, 1, 2]
+            )
     if "person_prob" in pred:
-        m["person_f1"] = f1_score(data["person"].numpy(),
-                                  (pred["person_prob"] >= threshold).astype(int))
+        m["person_f1"] = f1_score(
+            data["person"].numpy(), (pred["person_prob"] >= threshold).astype(int)
+        )
     return m
 
 
@@ -126,7 +133,8 @@ def dropout_sampling(model, x: torch.Tensor, n_samples: int = 20, seed: int = 0)
         v = torch.stack([o["orientation"] for o in outs]).mean(0)
         R = v.norm(dim=1).clamp(1e-6, 1.0)
         res["orientation_mean_deg"] = torch.remainder(
-            torch.rad2deg(torch.atan2(v[:, 1], v[:, 0])), 360.0).numpy()
+            torch.rad2deg(torch.atan2(v[:, 1], v[:, 0])), 360.0
+        ).numpy()
         res["orientation_spread_deg"] = torch.rad2deg(torch.sqrt(-2 * torch.log(R))).numpy()
     return res
 
@@ -171,9 +179,12 @@ def uncertainty_summary(pairs: dict) -> dict[str, dict]:
             r = float(spearmanr(spread, err).statistic)
             rho = r if np.isfinite(r) else None
         n = int(len(err))
-        out[task] = {"n": n, "mean_spread": float(np.mean(spread)) if n else None,
-                     "mean_error": float(np.mean(err)) if n else None,
-                     "spearman_spread_error": rho}
+        out[task] = {
+            "n": n,
+            "mean_spread": float(np.mean(spread)) if n else None,
+            "mean_error": float(np.mean(err)) if n else None,
+            "spearman_spread_error": rho,
+        }
     return out
 
 
@@ -206,6 +217,8 @@ def detection_curve(scores, labels, n_persons) -> dict:
     n_frames, n_pos = len(scores), int(np.sum(n_persons))
     fppf, miss = det_curve(s, lab, n_frames, n_positives=n_pos)
     # operating points are only reachable at or below the FPPF budget; none -> all missed
-    at = {f"miss_rate_at_{t:g}_fppf": float(miss[fppf <= t].min()) if np.any(fppf <= t) else 1.0
-          for t in (0.1, 1.0)}
+    at = {
+        f"miss_rate_at_{t:g}_fppf": float(miss[fppf <= t].min()) if np.any(fppf <= t) else 1.0
+        for t in (0.1, 1.0)
+    }
     return {"fppf": fppf, "miss_rate": miss, **at}

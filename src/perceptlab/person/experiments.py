@@ -50,27 +50,37 @@ class SplitCache:
         return self._data[size]
 
 
-def run_one(cfg: TrainConfig, cache: SplitCache, ckpt=None,
-            device="cpu") -> tuple[TrainResult, dict]:
+def run_one(
+    cfg: TrainConfig, cache: SplitCache, ckpt=None, device="cpu"
+) -> tuple[TrainResult, dict]:
     """Train one configuration; returns (the run, its test metrics)."""
     d = cache[cfg.input_size]
     res = train_person_net(cfg, d["train"], d["valid"], checkpoint_root=ckpt, device=device)
     return res, split_metrics(res, d["test"], device)
 
 
-def run_grid(cfg: TrainConfig, cache: SplitCache, grid=None, ckpt=None,
-             device="cpu") -> GridSearch:
+def run_grid(cfg: TrainConfig, cache: SplitCache, grid=None, ckpt=None, device="cpu") -> GridSearch:
     """Train one configuration over an optimizer / lr grid (None: the config's own point)."""
     grid = {cfg.optimizer: [cfg.lr]} if grid is None else grid
     # losing points keep only their metrics: checkpoints of every point of every grid
     # would fill several GB, and nothing after the search reads a loser's weights
-    return search_lr(cfg, cache[cfg.input_size], grid, checkpoint_root=ckpt, device=device,
-                     prune=True)
+    return search_lr(
+        cfg, cache[cfg.input_size], grid, checkpoint_root=ckpt, device=device, prune=True
+    )
 
 
-def single_task_baselines(backbones, cache: SplitCache, base: TrainConfig, *, size_for,
-                          epochs_for, grid_for=lambda b: None, ckpt_for=lambda b: None,
-                          device="cpu", keep=()):
+def single_task_baselines(
+    backbones,
+    cache: SplitCache,
+    base: TrainConfig,
+    *,
+    size_for,
+    epochs_for,
+    grid_for=lambda b: None,
+    ckpt_for=lambda b: None,
+    device="cpu",
+    keep=(),
+):
     """Table I: every backbone trained on each task alone, over ``grid_for(backbone)``.
 
     Returns ({backbone: {metric: value}}, {(backbone, task): TrainResult} for the
@@ -91,8 +101,9 @@ def single_task_baselines(backbones, cache: SplitCache, base: TrainConfig, *, si
     return table, kept, searched
 
 
-def dual_task_grid(cache: SplitCache, base: TrainConfig, lambdas_o, *, grid=None, ckpt=None,
-                   device="cpu") -> dict:
+def dual_task_grid(
+    cache: SplitCache, base: TrainConfig, lambdas_o, *, grid=None, ckpt=None, device="cpu"
+) -> dict:
     """Fig. 6: orientation + posture with Eq. 1 weights, lambda_P = 1 - lambda_O, each
     weighting trained over ``grid``.
 
@@ -104,8 +115,11 @@ def dual_task_grid(cache: SplitCache, base: TrainConfig, lambdas_o, *, grid=None
     keys = ("orientation_mae_deg", "posture_bacc")
     for lo in tqdm(lambdas_o, desc="dual-task grid"):
         w = eq2_weights(lo, 1 - lo, 0.0)
-        cfg = replace(base, tasks=("posture", "orientation"),
-                      weights=(("posture", w["posture"]), ("orientation", w["orientation"])))
+        cfg = replace(
+            base,
+            tasks=("posture", "orientation"),
+            weights=(("posture", w["posture"]), ("orientation", w["orientation"])),
+        )
         g = run_grid(cfg, cache, grid, ckpt, device)
         q = f"{lo:g}"
         out["test"][q] = {k: g.test[k] for k in keys}
@@ -131,15 +145,23 @@ def best_pairs(dual_val: dict, k: int = 2) -> list[tuple[float, float]]:
     return [(float(keys[i]), round(1.0 - float(keys[i]), 10)) for i in order]
 
 
-def triple_task_grid(cache: SplitCache, base: TrainConfig, pairs, lambdas_i, *,
-                     grid_for=lambda pair: None, ckpt=None, device="cpu"):
+def triple_task_grid(
+    cache: SplitCache,
+    base: TrainConfig,
+    pairs,
+    lambdas_i,
+    *,
+    grid_for=lambda pair: None,
+    ckpt=None,
+    device="cpu",
+):
     """Fig. 8: Eq. 2 for the given (lambda_O, lambda_P) pairs and lambda_I values, each
     pair over ``grid_for(pair)`` (e.g. the grid point its dual-task run chose).
 
     Returns ({"lo/lp/li": test metrics}, {same key: val metrics}, {key: TrainResult}).
     """
     test, val, results = {}, {}, {}
-    for (lo, lp) in pairs:
+    for lo, lp in pairs:
         for li in tqdm(lambdas_i, desc=f"triple-task lambda_O={lo:g}"):
             w = eq2_weights(lo, lp, li)
             cfg = replace(base, tasks=TASKS, weights=tuple((t, w[t]) for t in TASKS))
@@ -149,8 +171,15 @@ def triple_task_grid(cache: SplitCache, base: TrainConfig, pairs, lambdas_i, *,
     return test, val, results
 
 
-def weighting_comparison(cache: SplitCache, base: TrainConfig, methods: dict, *, ckpt=None,
-                         device="cpu", epochs: int | None = None) -> tuple[dict, dict]:
+def weighting_comparison(
+    cache: SplitCache,
+    base: TrainConfig,
+    methods: dict,
+    *,
+    ckpt=None,
+    device="cpu",
+    epochs: int | None = None,
+) -> tuple[dict, dict]:
     """Section V-C: automatic weightings (``epochs`` overrides the base config's; DWA
     needs three or more, it weighs equally for the first two).
 
@@ -160,8 +189,9 @@ def weighting_comparison(cache: SplitCache, base: TrainConfig, methods: dict, *,
     if epochs is not None:
         base = replace(base, epochs=int(epochs))
     for name, hyper in tqdm(methods.items(), desc="automatic weighting"):
-        cfg = replace(base, tasks=TASKS, weighting=name, weights=None,
-                      hyper=tuple(sorted(hyper.items())))
+        cfg = replace(
+            base, tasks=TASKS, weighting=name, weights=None, hyper=tuple(sorted(hyper.items()))
+        )
         try:
             res, m = run_one(cfg, cache, ckpt, device)
         except FloatingPointError as exc:  # the paper saw GradNorm's loss diverge
@@ -169,8 +199,9 @@ def weighting_comparison(cache: SplitCache, base: TrainConfig, methods: dict, *,
             weights[name] = []
             continue
         out[name] = {**m, "diverged": False}
-        weights[name] = [[h.get(f"weight_{i}", float("nan")) for i in range(len(TASKS))]
-                         for h in res.history]
+        weights[name] = [
+            [h.get(f"weight_{i}", float("nan")) for i in range(len(TASKS))] for h in res.history
+        ]
     return out, weights
 
 
@@ -182,6 +213,8 @@ def best_epoch_rule(result: TrainResult, test_data, device="cpu") -> dict:
     out = {}
     for name, ep in rows.items():
         m = epoch_model(result, ep).to(device)
-        out[name] = {"epoch": ep, **task_metrics(predict(m, test_data, device), test_data,
-                                                 result.threshold)}
+        out[name] = {
+            "epoch": ep,
+            **task_metrics(predict(m, test_data, device), test_data, result.threshold),
+        }
     return out

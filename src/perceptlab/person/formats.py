@@ -73,8 +73,9 @@ def write_depth_pgm(path, depth_mm: np.ndarray) -> Path:
     """uint16 depth in mm as a binary 16-bit PGM, atomically."""
     depth_mm = np.asarray(depth_mm)
     if depth_mm.dtype != np.uint16 or depth_mm.ndim != 2:
-        raise ValueError(f"{path}: depth must be a 2D uint16 array, got {depth_mm.dtype} "
-                         f"{depth_mm.shape}")
+        raise ValueError(
+            f"{path}: depth must be a 2D uint16 array, got {depth_mm.dtype} {depth_mm.shape}"
+        )
     with atomic_path(path) as tmp:
         if not cv2.imwrite(str(tmp), depth_mm):
             raise OSError(f"{path}: cv2 could not write the PGM")
@@ -139,8 +140,9 @@ def _get(obj: dict, key: str, path: Path, text: str, kind=(int, float)):
         raise DatasetFormatError(f"{path}: json lacks the key {key!r}")
     v = obj[key]
     if isinstance(v, bool) or not isinstance(v, kind):
-        raise DatasetFormatError(f"{_where(path, text, key)}: {key!r} has the wrong type "
-                                 f"({type(v).__name__})")
+        raise DatasetFormatError(
+            f"{_where(path, text, key)}: {key!r} has the wrong type ({type(v).__name__})"
+        )
     return v
 
 
@@ -151,8 +153,19 @@ def category_for(is_person: bool, posture_session: str | None, building: str | N
     return f"person-{posture_session}" if is_person else f"non-person-{building}"
 
 
-def write_multitask_sample(root, split, category, tape, basename, depth_mm, mask_patch, box,
-                           cls: str, frame_size=(512, 424), extra: dict | None = None):
+def write_multitask_sample(
+    root,
+    split,
+    category,
+    tape,
+    basename,
+    depth_mm,
+    mask_patch,
+    box,
+    cls: str,
+    frame_size=(512, 424),
+    extra: dict | None = None,
+):
     """Write one Multi-Task sample (depth patch, full-frame mask, json)."""
     if cls not in CLASSES:
         raise ValueError(f"Class must be one of {CLASSES}, got {cls!r}")
@@ -163,9 +176,14 @@ def write_multitask_sample(root, split, category, tape, basename, depth_mm, mask
     write_depth_pgm(base / "instances" / tape / f"{basename}_Depth.pgm", depth_mm)
     write_mask_png(base / "instances" / tape / f"{basename}_Mask.png", full)
     valid = depth_mm[mask_patch & (depth_mm > 0)]
-    meta = {"Class": cls, "ROI_X": int(x0), "ROI_Y": int(y0), "ROI_Width": int(x1 - x0),
-            "ROI_Height": int(y1 - y0),
-            "Mean_Distance": round(float(valid.mean()) / 1000, 3) if valid.size else 0.0}
+    meta = {
+        "Class": cls,
+        "ROI_X": int(x0),
+        "ROI_Y": int(y0),
+        "ROI_Width": int(x1 - x0),
+        "ROI_Height": int(y1 - y0),
+        "Mean_Distance": round(float(valid.mean()) / 1000, 3) if valid.size else 0.0,
+    }
     meta.update(extra or {})
     write_json(base / "json" / tape / f"{basename}.json", meta)
 
@@ -183,43 +201,66 @@ def load_multitask(root, split: str) -> list[PatchRecord]:
         obj, text = _read_json(jp)
         cls = _get(obj, "Class", jp, text, str)
         if cls not in CLASSES:
-            raise DatasetFormatError(f"{_where(jp, text, 'Class')}: unknown Class {cls!r}; "
-                                     f"expected one of {CLASSES}")
-        x, y, w, h = (_get(obj, k, jp, text, int) for k in
-                      ("ROI_X", "ROI_Y", "ROI_Width", "ROI_Height"))
+            raise DatasetFormatError(
+                f"{_where(jp, text, 'Class')}: unknown Class {cls!r}; expected one of {CLASSES}"
+            )
+        x, y, w, h = (
+            _get(obj, k, jp, text, int) for k in ("ROI_X", "ROI_Y", "ROI_Width", "ROI_Height")
+        )
         inst = jp.parents[2] / "instances" / tape
         depth_path = inst / f"{jp.stem}_Depth.pgm"
         depth = read_depth(depth_path)
         mask_path = inst / f"{jp.stem}_Mask.png"
         full = read_mask(mask_path)
         if w <= 0 or h <= 0 or x < 0 or y < 0 or y + h > full.shape[0] or x + w > full.shape[1]:
-            raise DatasetFormatError(f"{_where(jp, text, 'ROI_X')}: ROI ({x}, {y}, {w}, {h}) "
-                                     f"does not fit the mask {mask_path} of shape {full.shape}")
+            raise DatasetFormatError(
+                f"{_where(jp, text, 'ROI_X')}: ROI ({x}, {y}, {w}, {h}) "
+                f"does not fit the mask {mask_path} of shape {full.shape}"
+            )
         if depth.shape != (h, w):
-            raise DatasetFormatError(f"{depth_path}: depth patch is {depth.shape} but {jp} "
-                                     f"gives ROI {h}x{w}")
+            raise DatasetFormatError(
+                f"{depth_path}: depth patch is {depth.shape} but {jp} gives ROI {h}x{w}"
+            )
         is_person = int(cls != "negative")
         posture = POSTURE_CLASSES.index(cls) if cls in POSTURE_CLASSES else -1
         pid = tape.split("_")[0] if category.startswith("person") else "negative"
-        out.append(PatchRecord(str(depth_path), "multitask", split, category, pid, is_person,
-                               posture, float("nan"), depth, full[y:y + h, x:x + w]))
+        out.append(
+            PatchRecord(
+                str(depth_path),
+                "multitask",
+                split,
+                category,
+                pid,
+                is_person,
+                posture,
+                float("nan"),
+                depth,
+                full[y : y + h, x : x + w],
+            )
+        )
     return out
 
 
 # --------------------------------------------------------------------------- orientation
 
 
-def write_orientation_sample(root, split, person_id: int, basename, depth_mm, mask_patch, box,
-                             degree: float):
+def write_orientation_sample(
+    root, split, person_id: int, basename, depth_mm, mask_patch, box, degree: float
+):
     s = OR_SPLITS[split]
     base = Path(root) / s
     x0, y0, x1, y1 = box
     pdir = f"p{person_id}"
     write_depth_pgm(base / "small_patches" / pdir / f"{basename}_Depth.pgm", depth_mm)
     write_mask_png(base / "small_patches" / pdir / f"{basename}_Mask.png", mask_patch)
-    write_json(base / "json" / pdir / f"{basename}.json",
-               {"Degree": round(float(degree), 3), "ROI_x": {"small": [int(x0), int(x1)]},
-                "ROI_y": {"small": [int(y0), int(y1)]}})
+    write_json(
+        base / "json" / pdir / f"{basename}.json",
+        {
+            "Degree": round(float(degree), 3),
+            "ROI_x": {"small": [int(x0), int(x1)]},
+            "ROI_y": {"small": [int(y0), int(y1)]},
+        },
+    )
 
 
 def load_orientation(root, split: str) -> list[PatchRecord]:
@@ -234,15 +275,21 @@ def load_orientation(root, split: str) -> list[PatchRecord]:
         obj, text = _read_json(jp)
         deg = _get(obj, "Degree", jp, text)
         if not (np.isfinite(deg) and 0 <= deg < 360):
-            raise DatasetFormatError(f"{_where(jp, text, 'Degree')}: Degree {deg} is outside "
-                                     "[0, 360)")
+            raise DatasetFormatError(
+                f"{_where(jp, text, 'Degree')}: Degree {deg} is outside [0, 360)"
+            )
         rois = []
         for key in ("ROI_x", "ROI_y"):
             r = _get(obj, key, jp, text, dict).get("small")
-            if not (isinstance(r, list) and len(r) == 2 and all(isinstance(v, int) for v in r)
-                    and 0 <= r[0] < r[1]):
-                raise DatasetFormatError(f"{_where(jp, text, key)}: {key} must hold "
-                                         "'small': [start, stop]")
+            if not (
+                isinstance(r, list)
+                and len(r) == 2
+                and all(isinstance(v, int) for v in r)
+                and 0 <= r[0] < r[1]
+            ):
+                raise DatasetFormatError(
+                    f"{_where(jp, text, key)}: {key} must hold 'small': [start, stop]"
+                )
             rois.append(r)
         (x0, x1), (y0, y1) = rois
         pdir = jp.parent.name
@@ -256,10 +303,24 @@ def load_orientation(root, split: str) -> list[PatchRecord]:
             dpath, mpath = full_dir / dpath.name, full_dir / mpath.name
             depth, mask = read_depth(dpath)[y0:y1, x0:x1], read_mask(mpath)[y0:y1, x0:x1]
         if depth.shape != (y1 - y0, x1 - x0) or mask.shape != depth.shape:
-            raise DatasetFormatError(f"{dpath}: patch {depth.shape} / mask {mask.shape} do not "
-                                     f"match the ROI {y1 - y0}x{x1 - x0} of {jp}")
-        out.append(PatchRecord(str(dpath), "orientation", split, "person-standing-orientation",
-                               pdir, 1, 0, float(deg), depth, mask))
+            raise DatasetFormatError(
+                f"{dpath}: patch {depth.shape} / mask {mask.shape} do not "
+                f"match the ROI {y1 - y0}x{x1 - x0} of {jp}"
+            )
+        out.append(
+            PatchRecord(
+                str(dpath),
+                "orientation",
+                split,
+                "person-standing-orientation",
+                pdir,
+                1,
+                0,
+                float(deg),
+                depth,
+                mask,
+            )
+        )
     return out
 
 

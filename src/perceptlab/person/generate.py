@@ -45,22 +45,29 @@ class TwinConfig:
     """Size and make-up of one person twin (counts are per identity / per building)."""
 
     seed: int = 0
-    n_identities: int = 12          # persons of the multi-task part: p0 .. p{n-1}
-    n_orientation_only: int = 4     # extra persons only in the orientation part
-    n_shared: int = 4               # multi-task persons also in the orientation part
-    per_posture: int = 12           # multi-task patches per identity and posture
+    n_identities: int = 12  # persons of the multi-task part: p0 .. p{n-1}
+    n_orientation_only: int = 4  # extra persons only in the orientation part
+    n_shared: int = 4  # multi-task persons also in the orientation part
+    per_posture: int = 12  # multi-task patches per identity and posture
     per_orientation_person: int = 20
-    per_building: int = 40          # non-person patches per building
+    per_building: int = 40  # non-person patches per building
     occlude_p: float = 0.3
     min_distance: float = 1.0
     max_distance: float = 10.0
-    n_frames: int = 12              # full frames (test persons, supermarket)
-    version: int = 2                # bump when the generator changes (2: limbs abduct outward)
+    n_frames: int = 12  # full frames (test persons, supermarket)
+    version: int = 2  # bump when the generator changes (2: limbs abduct outward)
 
 
 # the full-profile twin of notebook 04 (sized for ~8 minutes on two CPU cores)
-FULL_CONFIG = TwinConfig(n_identities=12, n_orientation_only=4, n_shared=4, per_posture=10,
-                         per_orientation_person=25, per_building=40, n_frames=12)
+FULL_CONFIG = TwinConfig(
+    n_identities=12,
+    n_orientation_only=4,
+    n_shared=4,
+    per_posture=10,
+    per_orientation_person=25,
+    per_building=40,
+    n_frames=12,
+)
 
 
 def _identities(cfg: TwinConfig, rng):
@@ -71,7 +78,7 @@ def _identities(cfg: TwinConfig, rng):
     mt_ids = list(range(cfg.n_identities))
     split = split_identities(mt_ids, rng=rng)
     split.update(split_identities(range(cfg.n_identities, n_all), rng=rng))
-    shared = [mt_ids[i] for i in rng.permutation(len(mt_ids))[:cfg.n_shared]]
+    shared = [mt_ids[i] for i in rng.permutation(len(mt_ids))[: cfg.n_shared]]
     or_ids = sorted(shared) + list(range(cfg.n_identities, n_all))
     return shapes, split, mt_ids, or_ids
 
@@ -94,8 +101,9 @@ def write_twin(out_dir, cfg: TwinConfig, progress: bool = False) -> dict:
                 s_split, kinds, _ = BUILDINGS[who]
                 s = object_sample(kinds[int(srng.integers(len(kinds)))], who, srng)
             else:
-                spec = random_person(who, shapes[who], posture, srng, cfg.min_distance,
-                                     cfg.max_distance)
+                spec = random_person(
+                    who, shapes[who], posture, srng, cfg.min_distance, cfg.max_distance
+                )
                 occlude = kind == "mt" and srng.random() < cfg.occlude_p
                 s = person_sample(spec, srng, occlude=occlude)
                 s_split = split[who]
@@ -106,39 +114,78 @@ def write_twin(out_dir, cfg: TwinConfig, progress: bool = False) -> dict:
         base = f"{i:05d}_{10000 + i}"
         if kind == "mt":
             tape = f"p{who}_tape-{posture}-synthetic"
-            write_multitask_sample(out / MT_DIR, s_split, f"person-{posture}", tape, base,
-                                   s.depth_mm, s.mask, s.box, s.posture or "other",
-                                   extra={"Person_ID": f"p{who}", "Visible": s.info["visible"],
-                                          "Intrinsics": _intrinsics()})
+            write_multitask_sample(
+                out / MT_DIR,
+                s_split,
+                f"person-{posture}",
+                tape,
+                base,
+                s.depth_mm,
+                s.mask,
+                s.box,
+                s.posture or "other",
+                extra={
+                    "Person_ID": f"p{who}",
+                    "Visible": s.info["visible"],
+                    "Intrinsics": _intrinsics(),
+                },
+            )
         elif kind == "or":
-            write_orientation_sample(out / OR_DIR, s_split, who,
-                                     f"p{who}-synthetic-Kinect{i % 5}-{i}-Take1",
-                                     s.depth_mm, s.mask, s.box, s.orientation_deg % 360.0)
+            write_orientation_sample(
+                out / OR_DIR,
+                s_split,
+                who,
+                f"p{who}-synthetic-Kinect{i % 5}-{i}-Take1",
+                s.depth_mm,
+                s.mask,
+                s.box,
+                s.orientation_deg % 360.0,
+            )
         else:
-            write_multitask_sample(out / MT_DIR, s_split, f"non-person-{who}", "tape-synthetic",
-                                   base, s.depth_mm, s.mask, s.box, "negative",
-                                   extra={"Object": s.info["kind"], "Intrinsics": _intrinsics()})
+            write_multitask_sample(
+                out / MT_DIR,
+                s_split,
+                f"non-person-{who}",
+                "tape-synthetic",
+                base,
+                s.depth_mm,
+                s.mask,
+                s.box,
+                "negative",
+                extra={"Object": s.info["kind"], "Intrinsics": _intrinsics()},
+            )
         key = f"{kind}/{s_split}"
         counts[key] = counts.get(key, 0) + 1
     test_ids = [k for k, s in split.items() if s == "test"]
     frng = np.random.default_rng([cfg.seed, 999])
     for f in range(cfg.n_frames):
-        write_frame(out / FRAMES_DIR, f"supermarket-{f:04d}",
-                    full_frame({k: shapes[k] for k in test_ids}, frng, occlude_p=0.4))
+        write_frame(
+            out / FRAMES_DIR,
+            f"supermarket-{f:04d}",
+            full_frame({k: shapes[k] for k in test_ids}, frng, occlude_p=0.4),
+        )
     counts["frames"] = cfg.n_frames
     return counts
 
 
 def _intrinsics():
-    return {"fx": KINECT2.fx, "fy": KINECT2.fy, "cx": KINECT2.cx, "cy": KINECT2.cy,
-            "width": KINECT2.width, "height": KINECT2.height}
+    return {
+        "fx": KINECT2.fx,
+        "fy": KINECT2.fy,
+        "cx": KINECT2.cx,
+        "cy": KINECT2.cy,
+        "width": KINECT2.width,
+        "height": KINECT2.height,
+    }
 
 
 def write_frame(folder, name: str, fr: TwinFrame) -> None:
     """A full frame: 16-bit depth PNG (mm), 16-bit instance PNG, json with the persons."""
     folder = Path(folder)
-    for suffix, img in (("_Depth.png", np.round(fr.depth * 1000).astype(np.uint16)),
-                        ("_Instances.png", fr.instance.astype(np.uint16))):
+    for suffix, img in (
+        ("_Depth.png", np.round(fr.depth * 1000).astype(np.uint16)),
+        ("_Instances.png", fr.instance.astype(np.uint16)),
+    ):
         with atomic_path(folder / f"{name}{suffix}") as tmp:
             cv2.imwrite(str(tmp), img)
     write_json(folder / f"{name}.json", {"persons": fr.persons, "T_cw": fr.T_cw.tolist()})
@@ -155,13 +202,16 @@ def load_frames(folder) -> list[TwinFrame]:
             T = np.asarray(meta["T_cw"], float)
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
             line = getattr(exc, "lineno", None)
-            raise DatasetFormatError(f"{jp}{f', line {line}' if line else ''}: bad frame json "
-                                     f"({exc})") from exc
+            raise DatasetFormatError(
+                f"{jp}{f', line {line}' if line else ''}: bad frame json ({exc})"
+            ) from exc
         depth = read_depth(jp.with_name(jp.stem + "_Depth.png")).astype(np.float32) / 1000
         inst = read_depth(jp.with_name(jp.stem + "_Instances.png")).astype(np.int32)
         if depth.shape != (KINECT2.height, KINECT2.width) or inst.shape != depth.shape:
-            raise DatasetFormatError(f"{jp}: frame images must be {KINECT2.width}x"
-                                     f"{KINECT2.height}, got {depth.shape[::-1]}")
+            raise DatasetFormatError(
+                f"{jp}: frame images must be {KINECT2.width}x"
+                f"{KINECT2.height}, got {depth.shape[::-1]}"
+            )
         frames.append(TwinFrame(depth, inst, persons, T))
     return frames
 

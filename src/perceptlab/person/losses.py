@@ -24,8 +24,9 @@ def von_mises_loss(pred: torch.Tensor, theta_deg: torch.Tensor, kappa: float = 1
     return 1.0 - torch.exp(kappa * (cos_delta - 1.0))
 
 
-def task_losses(out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], tasks,
-                kappa: float = 1.0) -> list[torch.Tensor]:
+def task_losses(
+    out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], tasks, kappa: float = 1.0
+) -> list[torch.Tensor]:
     """Mean loss of each task in ``tasks`` over the batch's samples labelled for it.
 
     A task without any labelled sample in the batch contributes a zero that still
@@ -48,5 +49,8 @@ def eq2_weights(lambda_o: float, lambda_p: float, lambda_i: float) -> dict[str, 
     for name, v in (("lambda_o", lambda_o), ("lambda_p", lambda_p), ("lambda_i", lambda_i)):
         if not 0.0 <= v <= 1.0:
             raise ValueError(f"{name} must be in [0, 1], got {v}")
-    return {"person": lambda_i, "posture": (1 - lambda_i) * lambda_p,
-            "orientation": (1 - lambda_i) * lambda_o}
+    return {
+        "person": lambda_i,
+        "posture": (1 - lambda_i) * lambda_p,
+        "orientation": (1 - lambda_i) * lambda_o,
+    }

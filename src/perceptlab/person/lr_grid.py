@@ -33,25 +33,31 @@ def check_grid(grid, name: str = "lr_grid") -> dict[str, tuple[float, ...]]:
     the parameter ``name``. Returns it with tuples of floats, optimizers in given order."""
     if isinstance(grid, str):
         if grid != "paper":
-            raise ValueError(f"parameter {name!r}: a grid is a dict optimizer -> learning rates or "
-                             f"'paper', got {grid!r}")
+            raise ValueError(
+                f"parameter {name!r}: a grid is a dict optimizer -> learning rates or "
+                f"'paper', got {grid!r}"
+            )
         grid = PAPER_LR_GRID
     if not isinstance(grid, Mapping) or not grid:
-        raise ValueError(f"parameter {name!r}: expected a non-empty dict optimizer -> "
-                         f"learning rates, got {grid!r}")
+        raise ValueError(
+            f"parameter {name!r}: expected a non-empty dict optimizer -> "
+            f"learning rates, got {grid!r}"
+        )
     out = {}
     for opt, lrs in grid.items():
         if opt not in OPTIMIZERS:
-            raise ValueError(f"parameter {name!r}: unknown optimizer {opt!r} "
-                             f"(choose from {OPTIMIZERS})")
+            raise ValueError(
+                f"parameter {name!r}: unknown optimizer {opt!r} (choose from {OPTIMIZERS})"
+            )
         lrs = (lrs,) if isinstance(lrs, (int, float)) else tuple(lrs)
         if not lrs:
             raise ValueError(f"parameter {name!r}[{opt!r}]: no learning rates")
         for lr in lrs:
             bad = isinstance(lr, bool) or not isinstance(lr, (int, float))
             if bad or not math.isfinite(lr) or not 0 < lr <= 1:
-                raise ValueError(f"parameter {name!r}[{opt!r}]: learning rate {lr!r} "
-                                 "is not in (0, 1]")
+                raise ValueError(
+                    f"parameter {name!r}[{opt!r}]: learning rate {lr!r} is not in (0, 1]"
+                )
         if len(set(lrs)) != len(lrs):
             raise ValueError(f"parameter {name!r}[{opt!r}]: repeated learning rate in {lrs}")
         out[opt] = tuple(float(v) for v in lrs)
@@ -104,8 +110,9 @@ class GridSearch:
         return self.result.config.lr
 
 
-def search_lr(cfg: TrainConfig, data: dict, grid, *, checkpoint_root=None, device="cpu",
-              prune: bool = False) -> GridSearch:
+def search_lr(
+    cfg: TrainConfig, data: dict, grid, *, checkpoint_root=None, device="cpu", prune: bool = False
+) -> GridSearch:
     """Train ``cfg`` at every (optimizer, lr) of ``grid`` and keep the best on validation.
 
     ``data`` holds the stacked ``train`` / ``valid`` / ``test`` splits. With several tasks
@@ -129,8 +136,10 @@ def search_lr(cfg: TrainConfig, data: dict, grid, *, checkpoint_root=None, devic
             points[key] = json.loads(summary.read_text())  # a pruned loser
             continue
         runs[key] = _train(run, data, root, device)
-        points[key] = {"val": dict(runs[key].val),
-                       "test": split_metrics(runs[key], data["test"], device)}
+        points[key] = {
+            "val": dict(runs[key].val),
+            "test": split_metrics(runs[key], data["test"], device),
+        }
         if summary is not None:
             write_json(summary, points[key])
     best = best_point({k: p["val"] for k, p in points.items()})
@@ -144,5 +153,4 @@ def search_lr(cfg: TrainConfig, data: dict, grid, *, checkpoint_root=None, devic
 
 
 def _train(cfg: TrainConfig, data: dict, root, device) -> TrainResult:
-    return train_person_net(cfg, data["train"], data["valid"], checkpoint_root=root,
-                            device=device)
+    return train_person_net(cfg, data["train"], data["valid"], checkpoint_root=root, device=device)

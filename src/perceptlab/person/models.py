@@ -52,8 +52,11 @@ INPUT_SIZES = {b.name: b.input_size for b in BACKBONES}
 
 
 def _conv_bn(c_in: int, c_out: int, padding: int) -> list[nn.Module]:
-    return [nn.Conv2d(c_in, c_out, 3, padding=padding, bias=False), nn.BatchNorm2d(c_out),
-            nn.ReLU(inplace=True)]
+    return [
+        nn.Conv2d(c_in, c_out, 3, padding=padding, bias=False),
+        nn.BatchNorm2d(c_out),
+        nn.ReLU(inplace=True),
+    ]
 
 
 class DONet(nn.Module):
@@ -75,8 +78,9 @@ class DONet(nn.Module):
         layers += [nn.MaxPool2d((3, 2))]
         layers += _conv_bn(48, 64, 0) + _conv_bn(64, 64, 0) + [nn.MaxPool2d(2)]
         self.features = nn.Sequential(*layers)
-        self.fc = nn.Sequential(nn.Flatten(), nn.Dropout(dropout), nn.LazyLinear(512),
-                                nn.ReLU(inplace=True))
+        self.fc = nn.Sequential(
+            nn.Flatten(), nn.Dropout(dropout), nn.LazyLinear(512), nn.ReLU(inplace=True)
+        )
         # materialise the lazy layer at the paper's input size (1280 inputs there)
         with torch.no_grad():
             self.fc(self.features(torch.zeros(1, 1, 126, 48)))
@@ -87,8 +91,16 @@ class DONet(nn.Module):
 
 def _one_channel(conv: nn.Conv2d) -> nn.Conv2d:
     """The same convolution with a single (depth) input channel."""
-    return nn.Conv2d(1, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
-                     conv.dilation, conv.groups, conv.bias is not None)
+    return nn.Conv2d(
+        1,
+        conv.out_channels,
+        conv.kernel_size,
+        conv.stride,
+        conv.padding,
+        conv.dilation,
+        conv.groups,
+        conv.bias is not None,
+    )
 
 
 class _TorchvisionBackbone(nn.Module):
@@ -106,8 +118,11 @@ class _TorchvisionBackbone(nn.Module):
             net.features[0][0] = _one_channel(net.features[0][0])
             self.body, self.out_features = net.features, net.classifier[1].in_features
         elif name in ("resnet18", "resnet34", "resnet50", "resnext50"):
-            net = tv.resnext50_32x4d(weights=None) if name == "resnext50" else \
-                getattr(tv, name)(weights=None)
+            net = (
+                tv.resnext50_32x4d(weights=None)
+                if name == "resnext50"
+                else getattr(tv, name)(weights=None)
+            )
             net.conv1 = _one_channel(net.conv1)
             self.out_features = net.fc.in_features
             net.fc = nn.Identity()
@@ -128,8 +143,15 @@ class PersonNet(nn.Module):
     extra layer (Fig. 4b; DONet has none, its shared 512-unit layer plays that part).
     """
 
-    def __init__(self, backbone: nn.Module, feat_dim: int, tasks=TASKS, *, dropout: float = 0.2,
-                 orientation_hidden: int | None = 512):
+    def __init__(
+        self,
+        backbone: nn.Module,
+        feat_dim: int,
+        tasks=TASKS,
+        *,
+        dropout: float = 0.2,
+        orientation_hidden: int | None = 512,
+    ):
         super().__init__()
         tasks = tuple(tasks)
         bad = [t for t in tasks if t not in TASKS]
@@ -141,8 +163,12 @@ class PersonNet(nn.Module):
         for t in tasks:
             if t == "orientation" and orientation_hidden:
                 heads[t] = nn.Sequential(
-                    nn.Dropout(dropout), nn.Linear(feat_dim, orientation_hidden),
-                    nn.ReLU(inplace=True), nn.Dropout(dropout), nn.Linear(orientation_hidden, 2))
+                    nn.Dropout(dropout),
+                    nn.Linear(feat_dim, orientation_hidden),
+                    nn.ReLU(inplace=True),
+                    nn.Dropout(dropout),
+                    nn.Linear(orientation_hidden, 2),
+                )
             else:
                 heads[t] = nn.Sequential(nn.Dropout(dropout), nn.Linear(feat_dim, N_OUTPUTS[t]))
         self.heads = nn.ModuleDict(heads)
@@ -167,7 +193,8 @@ def build_person_net(backbone: str, tasks=TASKS, *, dropout: float = 0.2) -> Per
     """
     if backbone == "donet":
         # DONet's heads: a single linear layer each, dropout 0.5 before them as in [5]
-        return PersonNet(DONet(dropout), DONet.out_features, tasks, dropout=0.5,
-                         orientation_hidden=None)
+        return PersonNet(
+            DONet(dropout), DONet.out_features, tasks, dropout=0.5, orientation_hidden=None
+        )
     bb = _TorchvisionBackbone(backbone)
     return PersonNet(bb, bb.out_features, tasks, dropout=dropout)

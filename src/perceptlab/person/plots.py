@@ -18,8 +18,11 @@ def patch_gallery(records, n: int = 12, rng=None):
     for ax, i in zip(np.atleast_1d(axes), pick):
         r = records[i]
         ax.imshow(np.where(r.mask, r.depth_mm, 0), cmap="viridis")
-        lab = "non-person" if not r.is_person else (
-            POSTURE_CLASSES[r.posture] if r.posture >= 0 else "no posture")
+        lab = (
+            "non-person"
+            if not r.is_person
+            else (POSTURE_CLASSES[r.posture] if r.posture >= 0 else "no posture")
+        )
         if r.orientation_deg == r.orientation_deg:
             lab += f"\n{r.orientation_deg:.0f} deg"
         ax.set_title(lab, fontsize=7)
@@ -54,8 +57,11 @@ def proposals_figure(frame, proposals, labels, posture_of=None):
     for i, (p, lab) in enumerate(zip(proposals, labels)):
         x0, y0, x1, y1 = p.box
         color = POSTURE_COLORS.get(posture_of[i] if posture_of is not None else -1) if lab else "w"
-        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color=color, lw=1.5,
-                                   ls="-" if lab else "--"))
+        ax.add_patch(
+            plt.Rectangle(
+                (x0, y0), x1 - x0, y1 - y0, fill=False, color=color, lw=1.5, ls="-" if lab else "--"
+            )
+        )
     ax.set_title("region proposals (solid: person, dashed: non-person)")
     ax.axis("off")
     return fig
@@ -70,8 +76,10 @@ def dual_grid_figure(grid: dict, single_o: float, single_p: float, points: dict 
     """
     lo = [float(k) for k in grid]
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
-    panels = ((a, "orientation_mae_deg", single_o, "tab:blue"),
-              (b, "posture_bacc", single_p, "tab:green"))
+    panels = (
+        (a, "orientation_mae_deg", single_o, "tab:blue"),
+        (b, "posture_bacc", single_p, "tab:green"),
+    )
     names = sorted({p for q in (points or {}).values() for p in q}) if points else []
     for ax, key, single, color in panels:
         for name in names:
@@ -79,8 +87,14 @@ def dual_grid_figure(grid: dict, single_o: float, single_p: float, points: dict 
             xs = [float(q) for q in qs]
             ys = [points[q][name]["test"].get(key, np.nan) for q in qs]
             ax.plot(xs, ys, ".:", lw=1, alpha=0.7, label=name)
-        ax.plot(lo, [grid[k][key] for k in grid], "o-", color=color, lw=2,
-                label="chosen on validation" if names else None)
+        ax.plot(
+            lo,
+            [grid[k][key] for k in grid],
+            "o-",
+            color=color,
+            lw=2,
+            label="chosen on validation" if names else None,
+        )
         ax.axhline(single, color="k", ls="--", label="single-task")
         ax.legend(fontsize=7)
     a.set_xlabel("lambda_O")
@@ -110,8 +124,15 @@ def lr_grid_figure(search: dict, title: str = ""):
             xy.sort()
             ax.plot(*zip(*xy), "o-", label=opt)
         opt, lr = parse_point(search[t]["chosen"])
-        ax.plot([lr], [search[t]["points"][search[t]["chosen"]]["val"].get(key, np.nan)], "o",
-                ms=12, mfc="none", mec="k", label="chosen")
+        ax.plot(
+            [lr],
+            [search[t]["points"][search[t]["chosen"]]["val"].get(key, np.nan)],
+            "o",
+            ms=12,
+            mfc="none",
+            mec="k",
+            label="chosen",
+        )
         ax.set_xscale("log")
         ax.set_xlabel("initial learning rate")
         ax.set_ylabel(f"validation {key}")
@@ -125,8 +146,11 @@ def lr_grid_figure(search: dict, title: str = ""):
 
 def triple_vs_single_figure(single: dict, triple: dict):
     """Per backbone, triple-task against single-task for the three metrics (cf. Fig. 8)."""
-    keys = [("orientation_mae_deg", "orientation MAE [deg]"), ("posture_bacc", "posture bAcc"),
-            ("person_f1", "person F1")]
+    keys = [
+        ("orientation_mae_deg", "orientation MAE [deg]"),
+        ("posture_bacc", "posture bAcc"),
+        ("person_f1", "person F1"),
+    ]
     names = list(triple)
     x = np.arange(len(names))
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
@@ -155,9 +179,15 @@ def det_figure(curves: dict):
     return fig
 
 
-def uncertainty_figure(spread, error, n_bins: int = 5, *, ax=None,
-                       xlabel="predictive spread (circular std) [deg]",
-                       ylabel="absolute orientation error [deg]"):
+def uncertainty_figure(
+    spread,
+    error,
+    n_bins: int = 5,
+    *,
+    ax=None,
+    xlabel="predictive spread (circular std) [deg]",
+    ylabel="absolute orientation error [deg]",
+):
     """Dropout-sampling spread against the error, scatter and binned means."""
     spread, error = np.asarray(spread, float), np.asarray(error, float)
     fig = None

@@ -46,9 +46,16 @@ def plane_from_pose(T_cw: np.ndarray) -> tuple[np.ndarray, float]:
     return n, float(-n @ T_cw[:3, 3])
 
 
-def ransac_ground_plane(points: np.ndarray, rng: np.random.Generator, *, iterations: int = 80,
-                        threshold: float = 0.04, n_sample: int = 4000,
-                        up_hint=(0.0, -1.0, 0.0), max_tilt_deg: float = 30.0):
+def ransac_ground_plane(
+    points: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    iterations: int = 80,
+    threshold: float = 0.04,
+    n_sample: int = 4000,
+    up_hint=(0.0, -1.0, 0.0),
+    max_tilt_deg: float = 30.0,
+):
     """Fit the ground plane to camera-frame ``points`` (N, 3) by RANSAC; returns (n, d).
 
     Candidate planes through three random points are kept only if their normal is
@@ -83,12 +90,14 @@ def ransac_ground_plane(points: np.ndarray, rng: np.random.Generator, *, iterati
     return n, float(-n @ centroid)
 
 
-def label_points(heights: np.ndarray, valid: np.ndarray, *, ground_tol: float = 0.1,
-                 fixed_height: float = 2.3) -> np.ndarray:
+def label_points(
+    heights: np.ndarray, valid: np.ndarray, *, ground_tol: float = 0.1, fixed_height: float = 2.3
+) -> np.ndarray:
     """Point labels (same shape): GROUND below ``ground_tol``, STRUCTURE above
     ``fixed_height``, OBJECT in between, 0 where there is no return."""
-    lab = np.where(heights < ground_tol, GROUND, np.where(heights > fixed_height, STRUCTURE,
-                                                          OBJECT))
+    lab = np.where(
+        heights < ground_tol, GROUND, np.where(heights > fixed_height, STRUCTURE, OBJECT)
+    )
     return np.where(valid, lab, 0).astype(np.uint8)
 
 
@@ -128,8 +137,9 @@ class RegionProposer:
             plane = ransac_ground_plane(pts[valid], rng)
         n, d = plane
         heights = pts @ n + d
-        labels = label_points(heights, valid, ground_tol=self.ground_tol,
-                              fixed_height=self.fixed_height)
+        labels = label_points(
+            heights, valid, ground_tol=self.ground_tol, fixed_height=self.fixed_height
+        )
         clusters = self._clusters(pts, labels, n)
         props = self._boxes(clusters, depth, heights)
         return (props, labels, clusters) if return_labels else props
@@ -177,8 +187,11 @@ class RegionProposer:
             if npts < self.min_points or heights[sl][m].max() < self.min_top:
                 continue
             ys, xs = sl
-            props.append(Proposal((xs.start, ys.start, xs.stop, ys.stop), m, npts,
-                                  float(depth[sl][m].mean())))
+            props.append(
+                Proposal(
+                    (xs.start, ys.start, xs.stop, ys.stop), m, npts, float(depth[sl][m].mean())
+                )
+            )
         return props
 
 

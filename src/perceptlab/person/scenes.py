@@ -58,34 +58,59 @@ def posed_person(spec: PersonSpec, rng: np.random.Generator, instance_id: int):
     to_cam = np.arctan2(-py, -px)
     facing = to_cam + np.deg2rad(spec.orientation_deg)
     torso_yaw = float(rng.uniform(-0.3, 0.3))
-    arms = dict(shoulder_flex=_pair(rng, -0.2, 0.7, 0.4), shoulder_abd=_pair(rng, 0.05, 0.35),
-                elbow_flex=_pair(rng, 0.1, 1.4, 0.4))
+    arms = dict(
+        shoulder_flex=_pair(rng, -0.2, 0.7, 0.4),
+        shoulder_abd=_pair(rng, 0.05, 0.35),
+        elbow_flex=_pair(rng, 0.1, 1.4, 0.4),
+    )
     if spec.posture == "standing":
         stride = float(rng.uniform(-0.3, 0.3))
-        pose = BodyPose(position=(px, py), yaw=facing - torso_yaw, torso_yaw=torso_yaw,
-                        torso_pitch=float(rng.uniform(-0.05, 0.15)), hip_flex=(stride, -stride),
-                        knee_flex=_pair(rng, 0.0, 0.3, 0.1), **arms)
+        pose = BodyPose(
+            position=(px, py),
+            yaw=facing - torso_yaw,
+            torso_yaw=torso_yaw,
+            torso_pitch=float(rng.uniform(-0.05, 0.15)),
+            hip_flex=(stride, -stride),
+            knee_flex=_pair(rng, 0.0, 0.3, 0.1),
+            **arms,
+        )
     elif spec.posture == "squatting":
-        pose = BodyPose(position=(px, py), yaw=facing - torso_yaw, torso_yaw=torso_yaw,
-                        torso_pitch=float(rng.uniform(0.3, 0.7)), hip_flex=_pair(rng, 1.9, 2.3),
-                        hip_abd=_pair(rng, 0.15, 0.4, 0.05), knee_flex=_pair(rng, 2.2, 2.6),
-                        **arms)
+        pose = BodyPose(
+            position=(px, py),
+            yaw=facing - torso_yaw,
+            torso_yaw=torso_yaw,
+            torso_pitch=float(rng.uniform(0.3, 0.7)),
+            hip_flex=_pair(rng, 1.9, 2.3),
+            hip_abd=_pair(rng, 0.15, 0.4, 0.05),
+            knee_flex=_pair(rng, 2.2, 2.6),
+            **arms,
+        )
     elif spec.posture == "sitting":
         seat_h = rng.uniform(0.42, 0.5) if spec.seat == "chair" else rng.uniform(0.55, 0.75)
         knee = (1.6, 1.9) if spec.seat == "chair" else (1.1, 1.6)
-        pose = BodyPose(position=(px, py), yaw=facing - torso_yaw, torso_yaw=torso_yaw,
-                        torso_pitch=float(rng.uniform(-0.15, 0.25)),
-                        hip_flex=_pair(rng, 1.35, 1.65),
-                        hip_abd=_pair(rng, 0.05, 0.3, 0.05), knee_flex=_pair(rng, *knee),
-                        pelvis_height=float(seat_h + 0.045 * spec.shape.height * spec.shape.build),
-                        **arms)
+        pose = BodyPose(
+            position=(px, py),
+            yaw=facing - torso_yaw,
+            torso_yaw=torso_yaw,
+            torso_pitch=float(rng.uniform(-0.15, 0.25)),
+            hip_flex=_pair(rng, 1.35, 1.65),
+            hip_abd=_pair(rng, 0.05, 0.3, 0.05),
+            knee_flex=_pair(rng, *knee),
+            pelvis_height=float(seat_h + 0.045 * spec.shape.height * spec.shape.build),
+            **arms,
+        )
     else:
         raise ValueError(f"unknown posture {spec.posture!r}; choose from {POSTURES}")
     joints = body_joints(spec.shape, pose)
     prims = body_primitives(joints, spec.shape, PERSON, instance_id)
     if spec.posture == "sitting":
-        prims += _seat(spec.seat, joints, pose.yaw, pose.pelvis_height - 0.045 * spec.shape.height
-                       * spec.shape.build, instance_id)
+        prims += _seat(
+            spec.seat,
+            joints,
+            pose.yaw,
+            pose.pelvis_height - 0.045 * spec.shape.height * spec.shape.build,
+            instance_id,
+        )
     return prims, joints
 
 
@@ -101,17 +126,21 @@ def _seat(kind, joints, yaw, seat_h, iid):
         for sx in (-0.2, 0.2):
             for sy in (-0.2, 0.2):
                 leg = c + R @ np.array([sx, sy, 0.0])
-                prims.append(Capsule(leg - [0, 0, seat_h], leg, 0.015, class_id=SEAT,
-                                     instance_id=iid))
+                prims.append(
+                    Capsule(leg - [0, 0, seat_h], leg, 0.015, class_id=SEAT, instance_id=iid)
+                )
         back = c + R @ np.array([-0.22, 0, 0.25])
         prims.append(Box(back, (0.04, 0.42, 0.4), R, class_id=SEAT, instance_id=iid))
         return prims
-    return [Ellipsoid(c - [0, 0, 0.03], (0.17, 0.17, 0.03), class_id=SEAT, instance_id=iid),
-            Capsule(c - [0, 0, seat_h], c - [0, 0, 0.05], 0.03, class_id=SEAT, instance_id=iid)]
+    return [
+        Ellipsoid(c - [0, 0, 0.03], (0.17, 0.17, 0.03), class_id=SEAT, instance_id=iid),
+        Capsule(c - [0, 0, seat_h], c - [0, 0, 0.05], 0.03, class_id=SEAT, instance_id=iid),
+    ]
 
 
-def scene_object(kind: str, position, yaw: float, rng: np.random.Generator, instance_id: int,
-                 scale: float = 1.0) -> list:
+def scene_object(
+    kind: str, position, yaw: float, rng: np.random.Generator, instance_id: int, scale: float = 1.0
+) -> list:
     """Primitives of one non-person object standing on the floor at ``position`` (x, y).
 
     ``scale`` stretches sizes (each "building" of the twin has its own furniture).
@@ -128,16 +157,24 @@ def scene_object(kind: str, position, yaw: float, rng: np.random.Generator, inst
         prims, z = [], 0.0
         for _ in range(int(rng.integers(1, 4))):
             s = np.array([u(0.3, 0.8), u(0.3, 0.8), u(0.25, 0.6)]) * scale
-            prims.append(Box(at(u(-0.05, 0.05), u(-0.05, 0.05), z + s[2] / 2), s,
-                             R @ _rz(u(-0.3, 0.3)), **kw))
+            prims.append(
+                Box(
+                    at(u(-0.05, 0.05), u(-0.05, 0.05), z + s[2] / 2), s, R @ _rz(u(-0.3, 0.3)), **kw
+                )
+            )
             z += s[2]
         return prims
     if kind == "chair":
         h = u(0.42, 0.5) * scale
-        prims = [Box(at(0, 0, h), (0.45, 0.45, 0.04), R, **kw),
-                 Box(at(-0.22, 0, h + 0.25), (0.04, 0.42, 0.45), R, **kw)]
-        prims += [Capsule(at(sx, sy, 0), at(sx, sy, h), 0.015, **kw)
-                  for sx in (-0.2, 0.2) for sy in (-0.2, 0.2)]
+        prims = [
+            Box(at(0, 0, h), (0.45, 0.45, 0.04), R, **kw),
+            Box(at(-0.22, 0, h + 0.25), (0.04, 0.42, 0.45), R, **kw),
+        ]
+        prims += [
+            Capsule(at(sx, sy, 0), at(sx, sy, h), 0.015, **kw)
+            for sx in (-0.2, 0.2)
+            for sy in (-0.2, 0.2)
+        ]
         return prims
     if kind == "pole":  # barrier posts, lamp stands
         h = u(0.9, 2.0) * scale
@@ -147,23 +184,35 @@ def scene_object(kind: str, position, yaw: float, rng: np.random.Generator, inst
         prims = [Box(at(0, s * w / 2, h / 2), (dpt, 0.03, h), R, **kw) for s in (-1, 1)]
         n = int(rng.integers(3, 6))
         prims += [Box(at(0, 0, h * (i + 0.5) / n), (dpt, w, 0.03), R, **kw) for i in range(n)]
-        prims += [Box(at(0, 0, h * (i + 0.7) / n), (dpt * 0.8, w * u(0.3, 0.9), h / n * 0.5),
-                      R, **kw) for i in range(n) if rng.random() < 0.6]  # goods on the boards
+        prims += [
+            Box(at(0, 0, h * (i + 0.7) / n), (dpt * 0.8, w * u(0.3, 0.9), h / n * 0.5), R, **kw)
+            for i in range(n)
+            if rng.random() < 0.6
+        ]  # goods on the boards
         return prims
     if kind == "plant":
         pot = u(0.2, 0.45) * scale
         prims = [Capsule(at(0, 0, 0.1), at(0, 0, pot), u(0.15, 0.25), **kw)]
         for _ in range(int(rng.integers(2, 5))):
-            prims.append(Ellipsoid(at(u(-0.2, 0.2), u(-0.2, 0.2), pot + u(0.3, 1.1) * scale),
-                                   np.array([u(0.15, 0.35), u(0.15, 0.35), u(0.2, 0.45)]) * scale,
-                                   **kw))
+            prims.append(
+                Ellipsoid(
+                    at(u(-0.2, 0.2), u(-0.2, 0.2), pot + u(0.3, 1.1) * scale),
+                    np.array([u(0.15, 0.35), u(0.15, 0.35), u(0.2, 0.45)]) * scale,
+                    **kw,
+                )
+            )
         return prims
     if kind == "cart":  # shopping cart: basket, lower tray, handle, four legs
-        prims = [Box(at(0, 0, 0.75), (0.85, 0.55, 0.4), R, **kw),
-                 Box(at(0, 0, 0.25), (0.75, 0.5, 0.03), R, **kw),
-                 Capsule(at(-0.5, -0.27, 1.0), at(-0.5, 0.27, 1.0), 0.02, **kw)]
-        prims += [Capsule(at(sx, sy, 0.05), at(sx, sy, 0.55), 0.02, **kw)
-                  for sx in (-0.35, 0.35) for sy in (-0.23, 0.23)]
+        prims = [
+            Box(at(0, 0, 0.75), (0.85, 0.55, 0.4), R, **kw),
+            Box(at(0, 0, 0.25), (0.75, 0.5, 0.03), R, **kw),
+            Capsule(at(-0.5, -0.27, 1.0), at(-0.5, 0.27, 1.0), 0.02, **kw),
+        ]
+        prims += [
+            Capsule(at(sx, sy, 0.05), at(sx, sy, 0.55), 0.02, **kw)
+            for sx in (-0.35, 0.35)
+            for sy in (-0.23, 0.23)
+        ]
         return prims
     if kind == "bin":
         h = u(0.5, 1.0) * scale
@@ -172,14 +221,22 @@ def scene_object(kind: str, position, yaw: float, rng: np.random.Generator, inst
         prims = [Capsule(at(0, 0, 0.05), at(0, 0, 1.8), 0.03, **kw)]
         for _ in range(int(rng.integers(1, 4))):
             a = u(0, 2 * np.pi)
-            prims.append(Ellipsoid(at(0.18 * np.cos(a), 0.18 * np.sin(a), u(1.2, 1.5)),
-                                   (u(0.12, 0.2), u(0.2, 0.3), u(0.3, 0.45)), R, **kw))
+            prims.append(
+                Ellipsoid(
+                    at(0.18 * np.cos(a), 0.18 * np.sin(a), u(1.2, 1.5)),
+                    (u(0.12, 0.2), u(0.2, 0.3), u(0.3, 0.45)),
+                    R,
+                    **kw,
+                )
+            )
         return prims
     if kind == "robot":  # hard negative: a service robot, base plus head
         h = u(1.1, 1.5)
-        return [Capsule(at(0, 0, 0.25), at(0, 0, 0.35), 0.3, **kw),
-                Box(at(0, 0, h / 2 + 0.2), (0.3, 0.35, h - 0.4), R, **kw),
-                Sphere(at(0.05, 0, h + 0.05), 0.15, **kw)]
+        return [
+            Capsule(at(0, 0, 0.25), at(0, 0, 0.35), 0.3, **kw),
+            Box(at(0, 0, h / 2 + 0.2), (0.3, 0.35, h - 0.4), R, **kw),
+            Sphere(at(0.05, 0, h + 0.05), 0.15, **kw),
+        ]
     raise ValueError(f"unknown object kind {kind!r}; choose from {OBJECT_KINDS}")
 
 
@@ -190,8 +247,14 @@ def occluder(rng: np.random.Generator, person_xy, instance_id: int) -> list:
     side = np.array([-toward[1], toward[0]])
     c = p + toward * rng.uniform(0.45, 0.8) + side * rng.uniform(-0.3, 0.3)
     kind = "cart" if rng.random() < 0.5 else "box"
-    prims = scene_object(kind, c, float(np.arctan2(toward[1], toward[0]) + rng.uniform(-0.4, 0.4)),
-                         rng, instance_id, scale=1.2 if kind == "box" else 1.0)
+    prims = scene_object(
+        kind,
+        c,
+        float(np.arctan2(toward[1], toward[0]) + rng.uniform(-0.4, 0.4)),
+        rng,
+        instance_id,
+        scale=1.2 if kind == "box" else 1.0,
+    )
     for pr in prims:
         pr.class_id = OBJECT
     return prims

@@ -10,9 +10,17 @@ from pathlib import Path
 
 from perceptlab.person.generate import TwinConfig, write_twin
 
-STUB_CONFIG = TwinConfig(n_identities=6, n_orientation_only=3, n_shared=2, per_posture=2,
-                         per_orientation_person=4, per_building=3, min_distance=5.0,
-                         max_distance=10.0, n_frames=2)
+STUB_CONFIG = TwinConfig(
+    n_identities=6,
+    n_orientation_only=3,
+    n_shared=2,
+    per_posture=2,
+    per_orientation_person=4,
+    per_building=3,
+    min_distance=5.0,
+    max_distance=10.0,
+    n_frames=2,
+)
 
 
 def write_stubs(out_dir: Path, seed: int = 0) -> None:

@@ -80,8 +80,12 @@ def _groups(data, tasks, max_train, rng):
     if max_train is not None:
         total = sum(len(g) for g in groups)
         if total > max_train:
-            groups = [rng.choice(g, max(1, round(len(g) * max_train / total)), replace=False)
-                      if len(g) else g for g in groups]
+            groups = [
+                rng.choice(g, max(1, round(len(g) * max_train / total)), replace=False)
+                if len(g)
+                else g
+                for g in groups
+            ]
     return groups
 
 
@@ -93,15 +97,27 @@ def make_optimizer(name: str, params, lr: float):
     raise ValueError(f"optimizer must be 'adam' or 'sgd', got {name!r}")
 
 
-def train_person_net(cfg: TrainConfig, train_data, val_data, *, checkpoint_root=None,
-                     device: str = "cpu", progress: bool = False) -> TrainResult:
+def train_person_net(
+    cfg: TrainConfig,
+    train_data,
+    val_data,
+    *,
+    checkpoint_root=None,
+    device: str = "cpu",
+    progress: bool = False,
+) -> TrainResult:
     """Train one network; returns it with the chosen epoch's weights loaded."""
     tasks = tuple(cfg.tasks)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)  # the same seed builds the same initial weights
     model = build_person_net(cfg.backbone, tasks)
-    loader = MixedLoader(train_data, _groups(train_data, tasks, cfg.max_train, rng),
-                         cfg.batch_size, flip=cfg.flip, seed=cfg.seed)
+    loader = MixedLoader(
+        train_data,
+        _groups(train_data, tasks, cfg.max_train, rng),
+        cfg.batch_size,
+        flip=cfg.flip,
+        seed=cfg.seed,
+    )
     hyper = dict(cfg.hyper)
     if cfg.weighting == "fixed":
         w = dict(cfg.weights or {t: 1.0 for t in tasks})
@@ -109,11 +125,14 @@ def train_person_net(cfg: TrainConfig, train_data, val_data, *, checkpoint_root=
     weighting = make_weighting(cfg.weighting, len(tasks), **hyper)
     model.weighting = weighting  # its learnable weights and buffers checkpoint with the model
     opt = make_optimizer(cfg.optimizer, model.parameters(), cfg.lr)
-    sched = torch.optim.lr_scheduler.PolynomialLR(opt, total_iters=cfg.epochs * len(loader),
-                                                  power=0.9)
-    step = weighting_step_fn(weighting,
-                             lambda m, b, dev: task_losses(m(b["x"].to(dev)), b, tasks),
-                             lambda m: m.shared_parameters())
+    sched = torch.optim.lr_scheduler.PolynomialLR(
+        opt, total_iters=cfg.epochs * len(loader), power=0.9
+    )
+    step = weighting_step_fn(
+        weighting,
+        lambda m, b, dev: task_losses(m(b["x"].to(dev)), b, tasks),
+        lambda m: m.shared_parameters(),
+    )
 
     def evaluate(m, val, dev):
         return {f"val_{k}": v for k, v in task_metrics(predict(m, val, dev), val).items()}
@@ -125,11 +144,25 @@ def train_person_net(cfg: TrainConfig, train_data, val_data, *, checkpoint_root=
         select = rank_sum_epoch
     # not extendable: the folder name hashes the epochs, so a longer run never reuses it
     ckpt = Path(checkpoint_root) / cfg.key() if checkpoint_root is not None else None
-    res = fit(model, loader, loss_fn=None, optimizer=opt, epochs=cfg.epochs, val_loader=val_data,
-              evaluate=evaluate, scheduler=sched, scheduler_interval="batch", select=select,
-              checkpoint_dir=ckpt, extendable=False, seed=cfg.seed, device=device,
-              progress=progress, step_fn=step,
-              desc=f"{cfg.backbone} {'+'.join(tasks)}")
+    res = fit(
+        model,
+        loader,
+        loss_fn=None,
+        optimizer=opt,
+        epochs=cfg.epochs,
+        val_loader=val_data,
+        evaluate=evaluate,
+        scheduler=sched,
+        scheduler_interval="batch",
+        select=select,
+        checkpoint_dir=ckpt,
+        extendable=False,
+        seed=cfg.seed,
+        device=device,
+        progress=progress,
+        step_fn=step,
+        desc=f"{cfg.backbone} {'+'.join(tasks)}",
+    )
     thr = 0.5
     if "person" in tasks:
         val_pred = predict(res.model, val_data, device)
@@ -149,13 +182,15 @@ def epoch_model(result: TrainResult, epoch: int):
         raise ValueError("epoch_model: the run kept no checkpoints (checkpoint_root=None)")
     path = result.checkpoint_dir / f"epoch_{epoch:04d}.pt"
     if not path.exists():
-        raise FileNotFoundError(f"{path}: no weights for epoch {epoch} (single-task runs keep "
-                                "only the best epoch)")
+        raise FileNotFoundError(
+            f"{path}: no weights for epoch {epoch} (single-task runs keep only the best epoch)"
+        )
     state = torch.load(path, map_location="cpu", weights_only=True)["model"]
     m = build_person_net(result.config.backbone, tuple(result.config.tasks))
     m.weighting = make_weighting("equal", len(result.config.tasks))
-    m.load_state_dict({k: v for k, v in state.items() if not k.startswith("weighting.")},
-                      strict=False)
+    m.load_state_dict(
+        {k: v for k, v in state.items() if not k.startswith("weighting.")}, strict=False
+    )
     return m
 
 

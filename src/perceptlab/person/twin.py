@@ -55,8 +55,9 @@ SPLITS = ("train", "valid", "test")
 def kinect_noise(depth: np.ndarray, rng: np.random.Generator, holes: int = 0) -> np.ndarray:
     """Kinect2-like depth: noise growing with distance (about 3 cm at 10 m), edge holes."""
     d = add_depth_noise(depth, rng, a=0.0015, b=0.0003)
-    return add_depth_holes(d, rng, dropout=0.003, edge_dropout=0.3, n_blobs=holes,
-                           blob_radius=(2, 5))
+    return add_depth_holes(
+        d, rng, dropout=0.003, edge_dropout=0.3, n_blobs=holes, blob_radius=(2, 5)
+    )
 
 
 def _floor() -> Rectangle:
@@ -65,8 +66,7 @@ def _floor() -> Rectangle:
 
 def _crop_camera(cam: PinholeCamera, box) -> PinholeCamera:
     x0, y0, x1, y1 = box
-    return PinholeCamera.from_intrinsics(cam.fx, cam.fy, cam.cx - x0, cam.cy - y0, x1 - x0,
-                                         y1 - y0)
+    return PinholeCamera.from_intrinsics(cam.fx, cam.fy, cam.cx - x0, cam.cy - y0, x1 - x0, y1 - y0)
 
 
 def _screen_box(prims, cam, T_cw, pad=8):
@@ -122,8 +122,9 @@ def _cut(prims, target_id, rng, T_cw, cam=KINECT2):
     return depth_mm, best.mask, full_box, best_n
 
 
-def person_sample(spec: PersonSpec, rng: np.random.Generator, *, occlude: bool,
-                  T_cw=None) -> PatchSample | None:
+def person_sample(
+    spec: PersonSpec, rng: np.random.Generator, *, occlude: bool, T_cw=None
+) -> PatchSample | None:
     """Record one person patch (None if the person falls outside the image)."""
     T_cw = robot_camera() if T_cw is None else T_cw
     prims, _ = posed_person(spec, rng, instance_id=7)
@@ -140,9 +141,16 @@ def person_sample(spec: PersonSpec, rng: np.random.Generator, *, occlude: bool,
     x0, _, x1, _ = box
     if x0 <= 0 or x1 >= KINECT2.width:  # cut by the image border: not recorded
         return None
-    return PatchSample(depth_mm, mask, box, True, posture, spec.orientation_deg,
-                       f"p{spec.identity}", {"visible": round(visible, 3),
-                                            "distance": float(np.hypot(*spec.position))})
+    return PatchSample(
+        depth_mm,
+        mask,
+        box,
+        True,
+        posture,
+        spec.orientation_deg,
+        f"p{spec.identity}",
+        {"visible": round(visible, 3), "distance": float(np.hypot(*spec.position))},
+    )
 
 
 def object_sample(kind: str, building: str, rng: np.random.Generator, T_cw=None):
@@ -155,9 +163,16 @@ def object_sample(kind: str, building: str, rng: np.random.Generator, T_cw=None)
     if cut is None:
         return None
     depth_mm, mask, box, _ = cut
-    return PatchSample(depth_mm, mask, box, False, None, None, "negative",
-                       {"kind": kind, "building": building,
-                        "distance": float(np.hypot(*pos))})
+    return PatchSample(
+        depth_mm,
+        mask,
+        box,
+        False,
+        None,
+        None,
+        "negative",
+        {"kind": kind, "building": building, "distance": float(np.hypot(*pos))},
+    )
 
 
 def _random_position(rng, dmin, dmax, half_fov_deg=28.0):
@@ -168,8 +183,14 @@ def _random_position(rng, dmin, dmax, half_fov_deg=28.0):
 
 def random_person(identity: int, shape, posture: str, rng, dmin=1.0, dmax=10.0) -> PersonSpec:
     seat = None if posture != "sitting" else ("chair" if rng.random() < 0.6 else "stool")
-    return PersonSpec(identity, shape, posture, _random_position(rng, dmin, dmax),
-                      float(rng.uniform(0, 360)), seat)
+    return PersonSpec(
+        identity,
+        shape,
+        posture,
+        _random_position(rng, dmin, dmax),
+        float(rng.uniform(0, 360)),
+        seat,
+    )
 
 
 def person_identities(n: int, rng: np.random.Generator) -> dict[int, object]:
@@ -206,14 +227,22 @@ class TwinFrame:
     T_cw: np.ndarray
 
 
-def full_frame(shapes: dict, rng: np.random.Generator, *, building: str = "supermarket",
-               n_persons=(1, 3), n_objects=(4, 8), occlude_p: float = 0.4) -> TwinFrame:
+def full_frame(
+    shapes: dict,
+    rng: np.random.Generator,
+    *,
+    building: str = "supermarket",
+    n_persons=(1, 3),
+    n_objects=(4, 8),
+    occlude_p: float = 0.4,
+) -> TwinFrame:
     """A scene as the robot sees it: floor, back wall, objects, persons, some occluded."""
     T_cw = robot_camera()
     prims = [_floor()]
     wall_x = rng.uniform(10.5, 13.0)
-    prims.append(Rectangle((wall_x, 0, 1.5), (0, 1, 0), (0, 0, 1), (20, 3.0),
-                           solid((200, 200, 200)), 2, 2))
+    prims.append(
+        Rectangle((wall_x, 0, 1.5), (0, 1, 0), (0, 0, 1), (20, 3.0), solid((200, 200, 200)), 2, 2)
+    )
     kinds = BUILDINGS[building][1]
     spots: list[np.ndarray] = []
 
@@ -240,15 +269,26 @@ def full_frame(shapes: dict, rng: np.random.Generator, *, building: str = "super
         prims += pp
         if rng.random() < occlude_p:
             prims += occluder(rng, spec.position, 40 + k)
-        persons.append({"instance_id": iid, "identity": f"p{ident}", "posture": posture,
-                        "orientation_deg": spec.orientation_deg,
-                        "distance": float(np.hypot(*spec.position))})
+        persons.append(
+            {
+                "instance_id": iid,
+                "identity": f"p{ident}",
+                "posture": posture,
+                "orientation_deg": spec.orientation_deg,
+                "distance": float(np.hypot(*spec.position)),
+            }
+        )
     for k in range(int(rng.integers(n_objects[0], n_objects[1] + 1))):
         p = free_spot(1.5, 10.0, 1.0)
         if p is not None:
-            prims += scene_object(kinds[int(rng.integers(len(kinds)))], p,
-                                  float(rng.uniform(0, 2 * np.pi)), rng, 60 + k,
-                                  BUILDINGS[building][2])
+            prims += scene_object(
+                kinds[int(rng.integers(len(kinds)))],
+                p,
+                float(rng.uniform(0, 2 * np.pi)),
+                rng,
+                60 + k,
+                BUILDINGS[building][2],
+            )
     fr = render(prims, KINECT2, T_cw)
     depth = kinect_noise(fr.depth, rng, holes=2)
     return TwinFrame(depth, fr.instance, persons, T_cw)

@@ -46,16 +46,29 @@ def run(quick: bool = False) -> dict:
     for name in REFERENCE_NETS:
         net = reference_net(name)
         for t in threads:
-            row = profile_model(net, x, threads=t, warmup=warmup, repeats=repeats,
-                                peak_gflops=peak[str(t)], name=name)
+            row = profile_model(
+                net,
+                x,
+                threads=t,
+                warmup=warmup,
+                repeats=repeats,
+                peak_gflops=peak[str(t)],
+                name=name,
+            )
             row["input"] = [1, size, size]
             rows.append(row)
-    variants = compare_variants(reference_net("mobilenet_v2_0.25"), x,
-                                ("channels_last", "bf16_autocast", "int8_dynamic_linear",
-                                 "torch_compile", "fp16_cuda"),
-                                threads=1, warmup=warmup, repeats=repeats,
-                                skip={"torch_compile": "not in the bench (compiling takes 1-3 min "
-                                                       "per net, cold cache); see notebook 05"})
+    variants = compare_variants(
+        reference_net("mobilenet_v2_0.25"),
+        x,
+        ("channels_last", "bf16_autocast", "int8_dynamic_linear", "torch_compile", "fp16_cuda"),
+        threads=1,
+        warmup=warmup,
+        repeats=repeats,
+        skip={
+            "torch_compile": "not in the bench (compiling takes 1-3 min "
+            "per net, cold cache); see notebook 05"
+        },
+    )
     speedups = {k: v.get("speedup", v.get("failed", v.get("skipped"))) for k, v in variants.items()}
     return {
         "peak_gflops": peak,

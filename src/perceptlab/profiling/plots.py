@@ -43,17 +43,37 @@ def plot_runtime_vs_ranking(
         x = np.array([row[n] for n in names])
         y = np.array([ranking[n] for n in names])
         size = np.array([40 + 1400 * params[n] / pmax for n in names])
-        ax.scatter(x, y, s=size, alpha=0.45, color=colours[i % len(colours)], label=setting,
-                   edgecolors="k", linewidths=0.5)
+        ax.scatter(
+            x,
+            y,
+            s=size,
+            alpha=0.45,
+            color=colours[i % len(colours)],
+            label=setting,
+            edgecolors="k",
+            linewidths=0.5,
+        )
         if i == 0:
             seen: dict[float, int] = {}
             for n, xi, yi in zip(names, x, y):
                 k = seen[round(yi, 2)] = seen.get(round(yi, 2), -1) + 1  # equal ranks: stack
-                ax.annotate((labels or {}).get(n, n), (xi, yi), fontsize=7,
-                            xytext=(4, 4 - 11 * k), textcoords="offset points")
+                ax.annotate(
+                    (labels or {}).get(n, n),
+                    (xi, yi),
+                    fontsize=7,
+                    xytext=(4, 4 - 11 * k),
+                    textcoords="offset points",
+                )
     ax.axvline(1000.0 / realtime_hz, ls="--", color="r", lw=1)
-    ax.text(1000.0 / realtime_hz, 0.99, f" {realtime_hz:g} Hz", color="r", va="top",
-            fontsize=8, transform=ax.get_xaxis_transform())
+    ax.text(
+        1000.0 / realtime_hz,
+        0.99,
+        f" {realtime_hz:g} Hz",
+        color="r",
+        va="top",
+        fontsize=8,
+        transform=ax.get_xaxis_transform(),
+    )
     ax.set_xscale("log")
     ax.invert_yaxis()  # rank 1 at the top, as "better" reads upwards
     ax.set_xlabel(f"runtime for a batch of {batch} patches (ms, log scale)")
@@ -105,8 +125,9 @@ def plot_fps_vs_people(fps: Mapping[str, Mapping], paper: Mapping[str, Mapping] 
 def plot_speedups(optimisations: Mapping[str, Mapping[str, Mapping]]):
     """Grouped bars: speed-up over eager fp32 per model and variant; failed ones marked 'x'."""
     models = list(optimisations)
-    variants = [v for v in dict.fromkeys(k for m in models for k in optimisations[m])
-                if v != "eager_fp32"]
+    variants = [
+        v for v in dict.fromkeys(k for m in models for k in optimisations[m]) if v != "eager_fp32"
+    ]
     fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(models) * max(1, len(variants)) / 2), 4))
     width = 0.8 / max(1, len(variants))
     for j, v in enumerate(variants):

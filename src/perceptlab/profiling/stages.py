@@ -60,8 +60,15 @@ def stage_breakdown(
     out = {}
     for name, key in keys.items():
         _, calls, _, cum, _ = stats.get(key, (0, 0, 0.0, 0.0, {}))
-        out[name] = {"seconds": cum / repeats, "share": cum / total if total > 0 else 0.0,
-                     "calls": calls / repeats}
+        out[name] = {
+            "seconds": cum / repeats,
+            "share": cum / total if total > 0 else 0.0,
+            "calls": calls / repeats,
+        }
     summed = sum(s["share"] for s in out.values())
-    return {"total_s": total / repeats, "stages": out, "other_share": max(0.0, 1.0 - summed),
-            "nested": summed > 1.0 + 1e-6}
+    return {
+        "total_s": total / repeats,
+        "stages": out,
+        "other_share": max(0.0, 1.0 - summed),
+        "nested": summed > 1.0 + 1e-6,
+    }

@@ -154,8 +154,10 @@ def interleaved_latency(
                 if sync is not None:
                     sync()
                 times[k][i] = time.perf_counter() - t0
-    return {k: {**_summary(t * 1e3), "threads": int(n_threads), "device": str(device)}
-            for k, t in times.items()}
+    return {
+        k: {**_summary(t * 1e3), "threads": int(n_threads), "device": str(device)}
+        for k, t in times.items()
+    }
 
 
 def count_parameters(model: torch.nn.Module, trainable_only: bool = False) -> int:

@@ -33,8 +33,14 @@ from torch import nn
 
 from perceptlab.profiling.timing import cuda_status, interleaved_latency, measure_latency
 
-__all__ = ["VARIANTS", "VariantUnavailable", "as_module", "compare_variants", "flatten_outputs",
-           "make_variant"]
+__all__ = [
+    "VARIANTS",
+    "VariantUnavailable",
+    "as_module",
+    "compare_variants",
+    "flatten_outputs",
+    "make_variant",
+]
 
 
 class VariantUnavailable(RuntimeError):
@@ -243,8 +249,9 @@ def compare_variants(
     lat = interleaved_latency(cpu, warmup=warmup, repeats=repeats, threads=threads, device=device)
     for k, (r, _, _) in ready.items():
         if k.endswith("cuda"):
-            lat[k] = measure_latency(lambda r=r: r(example), warmup=warmup, repeats=repeats,
-                                     device="cuda")
+            lat[k] = measure_latency(
+                lambda r=r: r(example), warmup=warmup, repeats=repeats, device="cuda"
+            )
     ref_out, ref_ms = ready["eager_fp32"][1], lat["eager_fp32"]["median_ms"]
     ref_metrics = None
     for name in names:
@@ -260,12 +267,18 @@ def compare_variants(
             continue
         ref_metrics = metrics if name == "eager_fp32" else ref_metrics
         results[name] = {
-            "median_ms": lat[name]["median_ms"], "iqr_ms": lat[name]["iqr_ms"],
-            "prepare_s": prepare_s, "threads": lat[name]["threads"], "metrics": metrics,
+            "median_ms": lat[name]["median_ms"],
+            "iqr_ms": lat[name]["iqr_ms"],
+            "prepare_s": prepare_s,
+            "threads": lat[name]["threads"],
+            "metrics": metrics,
             "speedup": ref_ms / lat[name]["median_ms"],
-            "max_abs_diff": max(float((a - b).abs().max()) if a.numel() else 0.0
-                                for a, b in zip(out, ref_out, strict=True)),
-            "metric_change": {k: float(v) - float(ref_metrics[k])
-                              for k, v in metrics.items() if k in ref_metrics},
+            "max_abs_diff": max(
+                float((a - b).abs().max()) if a.numel() else 0.0
+                for a, b in zip(out, ref_out, strict=True)
+            ),
+            "metric_change": {
+                k: float(v) - float(ref_metrics[k]) for k, v in metrics.items() if k in ref_metrics
+            },
         }
     return {name: results[name] for name in names}

@@ -363,7 +363,7 @@ class LossWeighting(nn.Module):
         offset = 0
         for k, p in enumerate(shared):
             n = p.numel()
-            grad = g[offset:offset + n].view_as(p).to(p.dtype)
+            grad = g[offset : offset + n].view_as(p).to(p.dtype)
             offset += n
             if before[k] is not None:
                 grad = grad + before[k]

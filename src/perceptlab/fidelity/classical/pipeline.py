@@ -32,8 +32,9 @@ class FlightData:
     ran_odometry: bool
 
 
-def prepare_flight(seq: Sequence, run_odometry: bool | None = None, max_dt: float = 0.02,
-                   progress: bool = False) -> FlightData:
+def prepare_flight(
+    seq: Sequence, run_odometry: bool | None = None, max_dt: float = 0.02, progress: bool = False
+) -> FlightData:
     """Estimate (stored ``estimate.txt``, or our odometry when absent or asked for), labels,
     and the blank share of each labelled frame."""
     if seq.groundtruth is None:
@@ -43,8 +44,9 @@ def prepare_flight(seq: Sequence, run_odometry: bool | None = None, max_dt: floa
     lab = error_rate_labels(est, seq.groundtruth, max_dt=max_dt)
     i_lab, i_frame = associate(lab.t, seq.frame_t, 1e-3)
     if len(i_lab) != len(lab):
-        raise ValueError(f"{seq.root}: {len(lab) - len(i_lab)} estimate timestamps match no "
-                         "image in rgb.txt")
+        raise ValueError(
+            f"{seq.root}: {len(lab) - len(i_lab)} estimate timestamps match no image in rgb.txt"
+        )
     frame = i_frame[np.argsort(i_lab)]
     mask = read_blank(seq.root)
     if mask is not None:
@@ -63,31 +65,45 @@ def flight_features(fd: FlightData, progress: bool = False, memo_root=None) -> n
     memoised per image under ``memo_root`` (notebook 02 reads the same memo) when given."""
     files = [fd.seq.rgb_files[i] for i in fd.frame]
     memo = memo_path(memo_root, fd.name) if memo_root is not None else None
-    return image_features_of(files, memo, read=lambda j: fd.seq.rgb(int(fd.frame[j])),
-                             progress=progress, desc=f"features {fd.name}")
+    return image_features_of(
+        files,
+        memo,
+        read=lambda j: fd.seq.rgb(int(fd.frame[j])),
+        progress=progress,
+        desc=f"features {fd.name}",
+    )
 
 
 def _features_job(args) -> np.ndarray:
     root, frames, memo = args
     seq = load_sequence(root, check_files=False)
-    return image_features_of([seq.rgb_files[i] for i in frames], memo,
-                             read=lambda j: seq.rgb(frames[j]))
+    return image_features_of(
+        [seq.rgb_files[i] for i in frames], memo, read=lambda j: seq.rgb(frames[j])
+    )
 
 
-def features_of_flights(fds, processes: int = 1, progress: bool = False,
-                        memo_root=None) -> list[np.ndarray]:
+def features_of_flights(
+    fds, processes: int = 1, progress: bool = False, memo_root=None
+) -> list[np.ndarray]:
     """:func:`flight_features` of every flight, one flight per worker process when
     ``processes`` > 1 (features are the slow step; the result does not depend on it)."""
     if processes <= 1:
         return [flight_features(fd, progress=progress, memo_root=memo_root) for fd in fds]
     import multiprocessing as mp
 
-    jobs = [(str(fd.seq.root), fd.frame.tolist(),
-             None if memo_root is None else str(memo_path(memo_root, fd.name))) for fd in fds]
+    jobs = [
+        (
+            str(fd.seq.root),
+            fd.frame.tolist(),
+            None if memo_root is None else str(memo_path(memo_root, fd.name)),
+        )
+        for fd in fds
+    ]
     with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
         it = pool.imap(_features_job, jobs)
         if progress:
             from tqdm.auto import tqdm
+
             it = tqdm(it, total=len(jobs), desc="features (flights)")
         return list(it)
 
@@ -101,9 +117,13 @@ def blank_view_ratio(rate, blank, blank_min: float = 0.5, textured_max: float = 
     b, t = blank >= blank_min, blank <= textured_max
     mb = float(rate[b].mean()) if b.any() else float("nan")
     mt = float(rate[t].mean()) if t.any() else float("nan")
-    return {"ratio": mb / mt if t.any() and b.any() and mt > 0 else float("nan"),
-            "blank_mean": mb, "textured_mean": mt, "n_blank": int(b.sum()),
-            "n_textured": int(t.sum())}
+    return {
+        "ratio": mb / mt if t.any() and b.any() and mt > 0 else float("nan"),
+        "blank_mean": mb,
+        "textured_mean": mt,
+        "n_blank": int(b.sum()),
+        "n_textured": int(t.sum()),
+    }
 
 
 def binned_by_blank(rate, blank, edges=(0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0001)):
@@ -112,6 +132,7 @@ def binned_by_blank(rate, blank, edges=(0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0001)):
     out = []
     for lo, hi in zip(edges[:-1], edges[1:]):
         m = (blank >= lo) & (blank < hi)
-        out.append((lo, min(hi, 1.0), float(rate[m].mean()) if m.any() else float("nan"),
-                    int(m.sum())))
+        out.append(
+            (lo, min(hi, 1.0), float(rate[m].mean()) if m.any() else float("nan"), int(m.sum()))
+        )
     return out

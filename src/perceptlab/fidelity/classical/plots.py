@@ -66,8 +66,9 @@ def figure6_prediction(t, y, y_hat, name: str, groups=None):
         m = groups == g
         tt = t[m] - t[m][0] + offset
         ax.plot(tt, y[m], color="tab:blue", lw=1, label="true error rate" if i == 0 else None)
-        ax.plot(tt, y_hat[m], color="tab:red", lw=1,
-                label=f"predicted ({name})" if i == 0 else None)
+        ax.plot(
+            tt, y_hat[m], color="tab:red", lw=1, label=f"predicted ({name})" if i == 0 else None
+        )
         if i:
             ax.axvline(offset, color="gray", ls="--", lw=0.8)
         offset = tt[-1] + (tt[1] - tt[0] if len(tt) > 1 else 0.1)

@@ -103,8 +103,9 @@ class SubsampledRegressor(RegressorMixin, BaseEstimator):
         X, y = np.asarray(X), np.asarray(y)
         idx = np.arange(len(y))
         if len(y) > self.max_train:
-            idx = np.sort(np.random.default_rng(self.seed).choice(len(y), self.max_train,
-                                                                  replace=False))
+            idx = np.sort(
+                np.random.default_rng(self.seed).choice(len(y), self.max_train, replace=False)
+            )
         self.estimator_ = clone(self.estimator).fit(X[idx], y[idx])
         return self
 
@@ -126,21 +127,24 @@ def make_regressor(name: str, y_train=None, seed: int = 0, gpr_max_train: int = 
         iqr = float(np.subtract(*np.percentile(y_train, [75, 25]))) if y_train is not None else 1.0
         iqr = iqr if iqr > 0 else 1.0
         kernel = "linear" if name == "svm_linear" else "rbf"
-        return make_pipeline(StandardScaler(), SVR(kernel=kernel, C=iqr / 1.349,
-                                                   epsilon=iqr / 13.49, gamma="scale",
-                                                   max_iter=200000))
+        return make_pipeline(
+            StandardScaler(),
+            SVR(kernel=kernel, C=iqr / 1.349, epsilon=iqr / 13.49, gamma="scale", max_iter=200000),
+        )
     kernel = ConstantKernel(1.0) * RBF(length_scale=10.0) + WhiteKernel(1.0)
     gpr = GaussianProcessRegressor(kernel=kernel, normalize_y=True, random_state=seed)
     return SubsampledRegressor(make_pipeline(StandardScaler(), gpr), gpr_max_train, seed)
 
 
-def compare_regressors(X_train, y_train, X_val, y_val, names=REGRESSORS, seed: int = 0,
-                       progress: bool = False) -> dict:
+def compare_regressors(
+    X_train, y_train, X_val, y_val, names=REGRESSORS, seed: int = 0, progress: bool = False
+) -> dict:
     """Fit each model on the training split; validation RMSE (Eq. 2) per name (Figure 7)."""
     out = {}
     it = names
     if progress:
         from tqdm.auto import tqdm
+
         it = tqdm(names, desc="regressors")
     for name in it:
         model = make_regressor(name, y_train, seed).fit(X_train, y_train)

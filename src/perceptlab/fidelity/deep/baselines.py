@@ -31,8 +31,13 @@ from perceptlab.fidelity.deep.recurrent import (
 from perceptlab.fidelity.deep.squeezenet import OdometryErrorSqueezeNet
 from perceptlab.metrics import accuracy, within_k_accuracy
 
-__all__ = ["BaselineResult", "sequence_tensors", "run_rnn_imu", "run_cnn_lstm",
-           "run_squeezenet_lstm"]
+__all__ = [
+    "BaselineResult",
+    "sequence_tensors",
+    "run_rnn_imu",
+    "run_cnn_lstm",
+    "run_squeezenet_lstm",
+]
 
 
 @dataclass
@@ -62,9 +67,11 @@ def sequence_tensors(ds: DeepDataset, splits: dict, flow_key: str = "flow_crop")
     tr = splits["train"]
     flow = ds.inputs[flow_key]
     norm = InputNormalizer().fit(flow[tr])
-    return {"imu": torch.from_numpy(_standardise(ds.imu, tr)),
-            "flow_norm": torch.from_numpy(_standardise(ds.inputs["flow_norm"][:, None], tr)[:, 0]),
-            "flow": torch.from_numpy(norm.transform(flow))}
+    return {
+        "imu": torch.from_numpy(_standardise(ds.imu, tr)),
+        "flow_norm": torch.from_numpy(_standardise(ds.inputs["flow_norm"][:, None], tr)[:, 0]),
+        "flow": torch.from_numpy(norm.transform(flow)),
+    }
 
 
 def _predict_splits(model, inputs, ds, splits, T, device, decode):
@@ -75,9 +82,24 @@ def _predict_splits(model, inputs, ds, splits, T, device, decode):
     return pred, frames
 
 
-def _regression_run(name, model, inputs, ds, splits, *, T, iterations, eval_every,
-                    batch_size, lr, param_groups=None, checkpoint_dir=None, seed=0,
-                    device="cpu", progress=True) -> BaselineResult:
+def _regression_run(
+    name,
+    model,
+    inputs,
+    ds,
+    splits,
+    *,
+    T,
+    iterations,
+    eval_every,
+    batch_size,
+    lr,
+    param_groups=None,
+    checkpoint_dir=None,
+    seed=0,
+    device="cpu",
+    progress=True,
+) -> BaselineResult:
     scale = float(np.std(ds.rate[splits["train"]])) or 1.0  # train in units of the label std
     target = torch.from_numpy((ds.rate / scale).astype(np.float32))
     tw = training_windows(splits["train"], ds.seq, T, stride=max(1, T // 2))
@@ -87,31 +109,77 @@ def _regression_run(name, model, inputs, ds, splits, *, T, iterations, eval_ever
         f, out = predict_frames(m, inputs, vw, device)
         return {"val_rmse_rel": regression_scores(ds.rate[f], out * scale)["rmse_rel"]}
 
-    res = fit_sequence_model(model, inputs, tw, target=target, loss="rmse", lr=lr,
-                             param_groups=param_groups, iterations=iterations,
-                             eval_every=eval_every, batch_size=batch_size, evaluate=evaluate,
-                             checkpoint_dir=checkpoint_dir, seed=seed, device=device,
-                             progress=progress, desc=name)
+    res = fit_sequence_model(
+        model,
+        inputs,
+        tw,
+        target=target,
+        loss="rmse",
+        lr=lr,
+        param_groups=param_groups,
+        iterations=iterations,
+        eval_every=eval_every,
+        batch_size=batch_size,
+        evaluate=evaluate,
+        checkpoint_dir=checkpoint_dir,
+        seed=seed,
+        device=device,
+        progress=progress,
+        desc=name,
+    )
     pred, frames = _predict_splits(res.model, inputs, ds, splits, T, device, lambda o: o * scale)
     scores = {s: regression_scores(ds.rate[frames[s]], pred[s]) for s in pred}
     return BaselineResult(name, pred, frames, scores, res.history)
 
 
-def run_rnn_imu(ds: DeepDataset, splits: dict, inputs: dict, *, T: int = 30, hidden: int = 64,
-                num_layers: int = 2, iterations: int = 300, eval_every: int = 100,
-                batch_size: int = 32, lr: float = 3e-3, **kw) -> BaselineResult:
+def run_rnn_imu(
+    ds: DeepDataset,
+    splits: dict,
+    inputs: dict,
+    *,
+    T: int = 30,
+    hidden: int = 64,
+    num_layers: int = 2,
+    iterations: int = 300,
+    eval_every: int = 100,
+    batch_size: int = 32,
+    lr: float = 3e-3,
+    **kw,
+) -> BaselineResult:
     """Section 3.3: LSTM over IMU + flow Frobenius norm, RMSE loss."""
     torch.manual_seed(kw.get("seed", 0))
     model = ImuFlowLSTM(n_imu=ds.imu.shape[1], hidden=hidden, num_layers=num_layers)
-    return _regression_run("rnn_imu", model, inputs, ds, splits, T=T, iterations=iterations,
-                           eval_every=eval_every, batch_size=batch_size, lr=lr, **kw)
+    return _regression_run(
+        "rnn_imu",
+        model,
+        inputs,
+        ds,
+        splits,
+        T=T,
+        iterations=iterations,
+        eval_every=eval_every,
+        batch_size=batch_size,
+        lr=lr,
+        **kw,
+    )
 
 
-def run_squeezenet_lstm(ds: DeepDataset, splits: dict, inputs: dict, *,
-                        pretrained: OdometryErrorSqueezeNet | None = None, T: int = 10,
-                        hidden: int = 128, iterations: int = 60, eval_every: int = 30,
-                        batch_size: int = 8, lr_cnn: float = 2e-4, lr_rnn: float = 1e-2,
-                        name: str = "squeezenet_lstm", **kw) -> BaselineResult:
+def run_squeezenet_lstm(
+    ds: DeepDataset,
+    splits: dict,
+    inputs: dict,
+    *,
+    pretrained: OdometryErrorSqueezeNet | None = None,
+    T: int = 10,
+    hidden: int = 128,
+    iterations: int = 60,
+    eval_every: int = 30,
+    batch_size: int = 8,
+    lr_cnn: float = 2e-4,
+    lr_rnn: float = 1e-2,
+    name: str = "squeezenet_lstm",
+    **kw,
+) -> BaselineResult:
     """Section 3.5.2: SqueezeNet activations + IMU -> LSTM, two learning rates; from scratch
     (``pretrained=None``) or from a copy of a trained SqueezeNet's weights."""
     torch.manual_seed(kw.get("seed", 0))
@@ -119,16 +187,41 @@ def run_squeezenet_lstm(ds: DeepDataset, splits: dict, inputs: dict, *,
     if pretrained is not None:
         sq.load_state_dict(pretrained.state_dict())
     model = SqueezeNetLSTM(sq, n_imu=ds.imu.shape[1], hidden=hidden)
-    return _regression_run(name, model, inputs, ds, splits, T=T, iterations=iterations,
-                           eval_every=eval_every, batch_size=batch_size, lr=lr_rnn,
-                           param_groups=model.param_groups(lr_cnn, lr_rnn), **kw)
+    return _regression_run(
+        name,
+        model,
+        inputs,
+        ds,
+        splits,
+        T=T,
+        iterations=iterations,
+        eval_every=eval_every,
+        batch_size=batch_size,
+        lr=lr_rnn,
+        param_groups=model.param_groups(lr_cnn, lr_rnn),
+        **kw,
+    )
 
 
-def run_cnn_lstm(ds: DeepDataset, splits: dict, inputs: dict, *, n_bins: int = 100,
-                 T: int = 10, hidden: int = 512, num_layers: int = 3, iterations: int = 100,
-                 eval_every: int = 50, batch_size: int = 16, lr: float = 1e-3,
-                 lwa_span: int = 15, checkpoint_dir=None, seed: int = 0, device="cpu",
-                 progress: bool = True) -> BaselineResult:
+def run_cnn_lstm(
+    ds: DeepDataset,
+    splits: dict,
+    inputs: dict,
+    *,
+    n_bins: int = 100,
+    T: int = 10,
+    hidden: int = 512,
+    num_layers: int = 3,
+    iterations: int = 100,
+    eval_every: int = 50,
+    batch_size: int = 16,
+    lr: float = 1e-3,
+    lwa_span: int = 15,
+    checkpoint_dir=None,
+    seed: int = 0,
+    device="cpu",
+    progress: bool = True,
+) -> BaselineResult:
     """Section 3.5.1: one convolution on centre-cropped flow + dense IMU -> 3-layer LSTM ->
     ``n_bins`` equal-frequency bins (chosen on training labels), softmax cross-entropy.
 
@@ -140,8 +233,9 @@ def run_cnn_lstm(ds: DeepDataset, splits: dict, inputs: dict, *, n_bins: int = 1
     classes = torch.from_numpy(bins.transform(ds.rate))
     h, w = inputs["flow"].shape[2:]
     torch.manual_seed(seed)
-    model = ConvLSTMClassifier(n_bins, input_hw=(h, w), n_imu=ds.imu.shape[1], hidden=hidden,
-                               num_layers=num_layers)
+    model = ConvLSTMClassifier(
+        n_bins, input_hw=(h, w), n_imu=ds.imu.shape[1], hidden=hidden, num_layers=num_layers
+    )
     tw = training_windows(splits["train"], ds.seq, T, stride=max(1, T // 2))
     vw = cover_windows(splits["val"], ds.seq, T)
 
@@ -149,11 +243,23 @@ def run_cnn_lstm(ds: DeepDataset, splits: dict, inputs: dict, *, n_bins: int = 1
         f, out = predict_frames(m, inputs, vw, device)
         return {"val_accuracy": accuracy(classes[f].numpy(), out.argmax(1))}
 
-    res = fit_sequence_model(model, inputs, tw, target=classes, loss="ce", lr=lr,
-                             iterations=iterations, eval_every=eval_every,
-                             batch_size=batch_size, evaluate=evaluate,
-                             checkpoint_dir=checkpoint_dir, seed=seed, device=device,
-                             progress=progress, desc="cnn_lstm")
+    res = fit_sequence_model(
+        model,
+        inputs,
+        tw,
+        target=classes,
+        loss="ce",
+        lr=lr,
+        iterations=iterations,
+        eval_every=eval_every,
+        batch_size=batch_size,
+        evaluate=evaluate,
+        checkpoint_dir=checkpoint_dir,
+        seed=seed,
+        device=device,
+        progress=progress,
+        desc="cnn_lstm",
+    )
     logits, frames = _predict_splits(res.model, inputs, ds, splits, T, device, lambda o: o)
     pred, scores = {}, {}
     for s in logits:

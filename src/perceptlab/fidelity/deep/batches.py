@@ -32,8 +32,9 @@ class TensorBatches:
     recycled when a group runs out), and a pass has ``N // batch_size`` batches.
     """
 
-    def __init__(self, x: torch.Tensor, y: torch.Tensor, batch_size: int, *, seed: int = 0,
-                 groups=None):
+    def __init__(
+        self, x: torch.Tensor, y: torch.Tensor, batch_size: int, *, seed: int = 0, groups=None
+    ):
         if len(x) != len(y) or len(x) == 0:
             raise ValueError(f"x and y need the same non-zero length, got {len(x)}, {len(y)}")
         if batch_size < 1:
@@ -57,7 +58,7 @@ class TensorBatches:
         if self.groups is None:
             perm = torch.randperm(len(self.x), generator=self.generator)
             for b in range(len(self)):
-                yield perm[b * self.batch_size:(b + 1) * self.batch_size]
+                yield perm[b * self.batch_size : (b + 1) * self.batch_size]
             return
         per = self.batch_size // len(self.groups)
         orders = [m[torch.randperm(len(m), generator=self.generator)] for m in self.groups]
@@ -68,9 +69,12 @@ class TensorBatches:
                 if pos[k] + per > len(orders[k]):  # group exhausted: reshuffle it
                     orders[k] = members[torch.randperm(len(members), generator=self.generator)]
                     pos[k] = 0
-                take = orders[k][pos[k]:pos[k] + per]
-                parts.append(take if len(take) == per else members[
-                    torch.randint(len(members), (per,), generator=self.generator)])
+                take = orders[k][pos[k] : pos[k] + per]
+                parts.append(
+                    take
+                    if len(take) == per
+                    else members[torch.randint(len(members), (per,), generator=self.generator)]
+                )
                 pos[k] += per
             yield torch.cat(parts)
 
@@ -102,9 +106,14 @@ def manoeuvre_labels(gyro, accel, quantile: float = 2 / 3, reference=None) -> np
     return labels
 
 
-def augment_flow(x: torch.Tensor, generator: torch.Generator | None = None, *,
-                 flow: bool = True, gain: tuple[float, float] = (0.8, 1.25),
-                 noise: float = 0.05) -> torch.Tensor:
+def augment_flow(
+    x: torch.Tensor,
+    generator: torch.Generator | None = None,
+    *,
+    flow: bool = True,
+    gain: tuple[float, float] = (0.8, 1.25),
+    noise: float = 0.05,
+) -> torch.Tensor:
     """Random flips, gain and noise for a batch (B, 2, h, w) of flows (or image pairs).
 
     A left-right mirror of the scene mirrors the flow field and negates its horizontal

@@ -46,7 +46,8 @@ def run(quick: bool = False) -> dict:
     for w, h in ((640, 480), (320, 240)):
         a, b = _frames(w, h)
         out[f"flow_frames_per_s_{w}x{h}"] = 1.0 / _median_seconds(
-            lambda a=a, b=b: farneback_flow(a, b), reps)
+            lambda a=a, b=b: farneback_flow(a, b), reps
+        )
     torch.manual_seed(0)
     model = OdometryErrorSqueezeNet(n_bins=16)
     opt = torch.optim.Adam(model.parameters(), lr=2e-4)

@@ -37,10 +37,15 @@ class EqualFrequencyBins:
 
     def __init__(self, n_bins: int = 16, allow_any: bool = False):
         lo, hi = (2, None) if allow_any else N_BINS_RANGE
-        if isinstance(n_bins, bool) or not isinstance(n_bins, int | np.integer) or n_bins < lo \
-                or (hi is not None and n_bins > hi):
-            raise ValueError(f"parameter 'n_bins' must be an integer in [{lo}, {hi}], "
-                             f"got {n_bins!r}")
+        if (
+            isinstance(n_bins, bool)
+            or not isinstance(n_bins, int | np.integer)
+            or n_bins < lo
+            or (hi is not None and n_bins > hi)
+        ):
+            raise ValueError(
+                f"parameter 'n_bins' must be an integer in [{lo}, {hi}], got {n_bins!r}"
+            )
         self.n_bins = int(n_bins)
 
     def fit(self, y_train) -> EqualFrequencyBins:
@@ -50,8 +55,7 @@ class EqualFrequencyBins:
             raise ValueError("training labels contain NaN or inf")
         K, n = self.n_bins, len(y)
         if n < K:
-            raise ValueError(f"parameter 'n_bins'={K} needs at least {K} training labels, "
-                             f"got {n}")
+            raise ValueError(f"parameter 'n_bins'={K} needs at least {K} training labels, got {n}")
         # edge k sits between the (k n / K)-th and the next sorted label: k/K of the data below
         cut = (np.arange(1, K) * n) // K
         self.edges_ = 0.5 * (y[cut - 1] + y[cut])
@@ -79,8 +83,9 @@ class EqualFrequencyBins:
         self._check()
         c = np.asarray(classes)
         if c.size and (c.min() < 0 or c.max() >= self.n_bins):
-            raise ValueError(f"class indices must lie in [0, {self.n_bins}), got "
-                             f"[{c.min()}, {c.max()}]")
+            raise ValueError(
+                f"class indices must lie in [0, {self.n_bins}), got [{c.min()}, {c.max()}]"
+            )
         return self.representatives_[c]
 
     @property

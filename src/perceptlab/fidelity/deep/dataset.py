@@ -91,19 +91,29 @@ def _all_inputs(seqs, cache_dirs, size, processes: int, progress: bool) -> list[
 
         jobs = [([str(f) for f in seqs[i].rgb_files], str(cache_dirs[i]), size) for i in todo]
         with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
-            done = tqdm(pool.imap(inputs_job, jobs), total=len(jobs), disable=not progress,
-                        desc=f"flow ({len(jobs)} sequences, {processes} processes)")
+            done = tqdm(
+                pool.imap(inputs_job, jobs),
+                total=len(jobs),
+                disable=not progress,
+                desc=f"flow ({len(jobs)} sequences, {processes} processes)",
+            )
             for i, arrays in zip(todo, done):
                 out[i] = arrays
     else:
         for i in todo:
-            out[i] = sequence_inputs(seqs[i].rgb_files, cache_dirs[i], size=size,
-                                     progress=progress)
+            out[i] = sequence_inputs(seqs[i].rgb_files, cache_dirs[i], size=size, progress=progress)
     return out
 
 
-def load_deep_dataset(data_dir, cache_root, *, size=(64, 48), max_dt: float = 0.02,
-                      progress: bool = False, processes: int = 1) -> DeepDataset:
+def load_deep_dataset(
+    data_dir,
+    cache_root,
+    *,
+    size=(64, 48),
+    max_dt: float = 0.02,
+    progress: bool = False,
+    processes: int = 1,
+) -> DeepDataset:
     """One row per labelled image of every sequence under ``data_dir`` (see module doc).
 
     ``cache_root``/<sequence name> holds each sequence's flow cache; sequences whose cache
@@ -115,15 +125,15 @@ def load_deep_dataset(data_dir, cache_root, *, size=(64, 48), max_dt: float = 0.
     roots = flight_dirs(data_dir)
     if not roots:
         raise FileNotFoundError(f"no sequence (folder with rgb.txt) under {data_dir}")
-    if isinstance(processes, bool) or not isinstance(processes, int | np.integer) \
-            or processes < 1:
+    if isinstance(processes, bool) or not isinstance(processes, int | np.integer) or processes < 1:
         raise ValueError(f"parameter 'processes' must be a positive integer, got {processes!r}")
     seqs = [load_sequence(root, max_dt=max_dt) for root in roots]
     for root, sq in zip(roots, seqs):  # before any flow is computed
         if sq.groundtruth is None:
             raise FileNotFoundError(f"{root}: needs groundtruth.txt for labels")
-    flows = _all_inputs(seqs, [Path(cache_root) / root.name for root in roots], size,
-                        int(processes), progress)
+    flows = _all_inputs(
+        seqs, [Path(cache_root) / root.name for root in roots], size, int(processes), progress
+    )
     parts = []
     for s, (root, sq, inp) in enumerate(zip(roots, seqs, flows)):
         # a real TUM sequence has no estimate: run the notebook 01 odometry on it
@@ -141,23 +151,43 @@ def load_deep_dataset(data_dir, cache_root, *, size=(64, 48), max_dt: float = 0.
         if bl is not None:
             bi, bj = associate(sq.frame_t, bl[0], max_dt)
             blank[bi] = bl[1][bj]
-        parts.append(dict(seq=np.full(len(fi), s), blank=blank[fi], t=sq.frame_t[fi],
-                          rate=lab.rate[li],
-                          rate_mean_axes=lab.rate_mean_axes[li], imu=imu[fi], frame=fi,
-                          inputs={k: v[fi] for k, v in inp.items()},
-                          rgb=[sq.rgb_files[i] for i in fi], cols=tuple(cols)))
+        parts.append(
+            dict(
+                seq=np.full(len(fi), s),
+                blank=blank[fi],
+                t=sq.frame_t[fi],
+                rate=lab.rate[li],
+                rate_mean_axes=lab.rate_mean_axes[li],
+                imu=imu[fi],
+                frame=fi,
+                inputs={k: v[fi] for k, v in inp.items()},
+                rgb=[sq.rgb_files[i] for i in fi],
+                cols=tuple(cols),
+            )
+        )
     if len({p["cols"] for p in parts}) != 1:
         raise ValueError(f"sequences under {data_dir} have different IMU columns")
-    cat = {k: np.concatenate([p[k] for p in parts]) for k in
-           ("seq", "t", "rate", "rate_mean_axes", "imu", "frame", "blank")}
+    cat = {
+        k: np.concatenate([p[k] for p in parts])
+        for k in ("seq", "t", "rate", "rate_mean_axes", "imu", "frame", "blank")
+    }
     inputs = {k: np.concatenate([p["inputs"][k] for p in parts]) for k in parts[0]["inputs"]}
-    return DeepDataset(cat["seq"], [r.name for r in roots], cat["t"], cat["rate"],
-                       cat["rate_mean_axes"], cat["imu"].astype(np.float32), parts[0]["cols"],
-                       inputs, cat["frame"], [f for p in parts for f in p["rgb"]], cat["blank"])
+    return DeepDataset(
+        cat["seq"],
+        [r.name for r in roots],
+        cat["t"],
+        cat["rate"],
+        cat["rate_mean_axes"],
+        cat["imu"].astype(np.float32),
+        parts[0]["cols"],
+        inputs,
+        cat["frame"],
+        [f for p in parts for f in p["rgb"]],
+        cat["blank"],
+    )
 
 
-def split_by_sequence(seq, val_frac: float = 0.2, test_frac: float = 0.2
-                      ) -> dict[str, np.ndarray]:
+def split_by_sequence(seq, val_frac: float = 0.2, test_frac: float = 0.2) -> dict[str, np.ndarray]:
     """Train / validation / test row indices: notebook 01's
     :func:`perceptlab.fidelity.classical.regressors.contiguous_splits`, so both notebooks
     score on the same images. With at least 3 sequences whole flights (the last for test, the one
@@ -165,7 +195,9 @@ def split_by_sequence(seq, val_frac: float = 0.2, test_frac: float = 0.2
     Returns {"train", "val", "test"} -> sorted (M,) int64 indices.
     """
     if not (0 < val_frac < 1 and 0 < test_frac < 1 and val_frac + test_frac < 1):
-        raise ValueError(f"parameters 'val_frac'={val_frac} and 'test_frac'={test_frac} must "
-                         "be in (0, 1) and sum to less than 1")
+        raise ValueError(
+            f"parameters 'val_frac'={val_frac} and 'test_frac'={test_frac} must "
+            "be in (0, 1) and sum to less than 1"
+        )
     masks = contiguous_splits(np.asarray(seq), val_frac, test_frac)
     return {k: np.flatnonzero(m).astype(np.int64) for k, m in zip(("train", "val", "test"), masks)}

@@ -25,9 +25,17 @@ from perceptlab.metrics import (
     within_k_accuracy,
 )
 
-__all__ = ["regression_scores", "classifier_scores", "first_window", "burst_window",
-           "cumulative", "plot_training_curves", "plot_cumulative_error", "plot_burst_trace",
-           "train_val_gap"]
+__all__ = [
+    "regression_scores",
+    "classifier_scores",
+    "first_window",
+    "burst_window",
+    "cumulative",
+    "plot_training_curves",
+    "plot_cumulative_error",
+    "plot_burst_trace",
+    "train_val_gap",
+]
 
 
 def _or_nan(fn, y, y_hat) -> float:
@@ -43,9 +51,12 @@ def regression_scores(y, y_hat) -> dict[str, float]:
     ``correlation_eq4`` (Eq. 4 as printed, never negative) and ``pearson``; a correlation is
     NaN when the prediction is constant."""
     y, y_hat = np.asarray(y, float), np.asarray(y_hat, float)
-    return {"rmse": rmse(y, y_hat), "rmse_rel": relative_rmse(y, y_hat),
-            "correlation_eq4": _or_nan(correlation_eq4, y, y_hat),
-            "pearson": _or_nan(pearson_r, y, y_hat)}
+    return {
+        "rmse": rmse(y, y_hat),
+        "rmse_rel": relative_rmse(y, y_hat),
+        "correlation_eq4": _or_nan(correlation_eq4, y, y_hat),
+        "pearson": _or_nan(pearson_r, y, y_hat),
+    }
 
 
 def classifier_scores(bins: EqualFrequencyBins, logits, y) -> dict[str, float]:
@@ -60,15 +71,19 @@ def classifier_scores(bins: EqualFrequencyBins, logits, y) -> dict[str, float]:
     c_true = bins.transform(y)
     c_hat = np.asarray(logits).argmax(axis=1)
     acc = accuracy(c_true, c_hat)
-    out = {"accuracy": acc, "within_one_accuracy": within_k_accuracy(c_true, c_hat, 1),
-           "chance_accuracy": bins.chance_accuracy,
-           "better_than_chance": acc / bins.chance_accuracy - 1.0}
+    out = {
+        "accuracy": acc,
+        "within_one_accuracy": within_k_accuracy(c_true, c_hat, 1),
+        "chance_accuracy": bins.chance_accuracy,
+        "better_than_chance": acc / bins.chance_accuracy - 1.0,
+    }
     out.update(regression_scores(y, bins.inverse_transform(c_hat)))
     # not in the paper: the probability-weighted rate, a smoother read-out of the same logits
     z = np.asarray(logits, float)
     p = np.exp(z - z.max(axis=1, keepdims=True))
-    soft = regression_scores(y, expected_rate(p / p.sum(axis=1, keepdims=True),
-                                              bins.representatives_))
+    soft = regression_scores(
+        y, expected_rate(p / p.sum(axis=1, keepdims=True), bins.representatives_)
+    )
     out.update({f"{k}_expected": v for k, v in soft.items()})
     return out
 
@@ -114,8 +129,13 @@ def plot_training_curves(history, nominal_accuracy: float, chance: float):
 
     it = np.array([h["iteration"] for h in history])
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 3.6))
-    a.plot(it, [h["batch_accuracy"] for h in history], color="tab:blue", alpha=0.6,
-           label="training (batches)")
+    a.plot(
+        it,
+        [h["batch_accuracy"] for h in history],
+        color="tab:blue",
+        alpha=0.6,
+        label="training (batches)",
+    )
     a.plot(it, [h["train_accuracy"] for h in history], color="tab:red", label="training")
     a.plot(it, [h["val_accuracy"] for h in history], color="gold", label="validation")
     a.axhline(nominal_accuracy, color="tab:green", label="nominal (constant)")
@@ -154,8 +174,15 @@ def plot_burst_trace(t, y, y_hat, title="Figure 11"):
     top = max(np.abs(y).max(), np.abs(y_hat).max(), 1e-12)
     fig, ax = plt.subplots(figsize=(8, 3.2))
     for row, v, name in ((1, y, "actual"), (0, y_hat, "predicted")):
-        sc = ax.scatter(t, np.full_like(t, row), c=np.abs(v), s=5 + 60 * np.abs(v) / top,
-                        cmap="viridis", vmin=0, vmax=top)
+        sc = ax.scatter(
+            t,
+            np.full_like(t, row),
+            c=np.abs(v),
+            s=5 + 60 * np.abs(v) / top,
+            cmap="viridis",
+            vmin=0,
+            vmax=top,
+        )
         ax.text(t[0], row + 0.18, name)
     fig.colorbar(sc, ax=ax, label="|error rate| (m/s)")
     ax.set(xlabel="time in window (s)", yticks=[], ylim=(-0.5, 1.5), title=title)
@@ -174,9 +201,12 @@ def plot_flow_examples(pairs, titles):
     for row, ((prev, cur), title) in enumerate(zip(pairs, titles)):
         flow = farneback_flow(prev, cur)
         top = max(float(np.linalg.norm(flow, axis=2).max()), 1e-6)
-        pics = [cur, flow_to_hsv(flow, top),
-                flow_to_hsv(reduce_to_input(flow, "downsample"), top),
-                flow_to_hsv(reduce_to_input(flow, "crop"), top)]
+        pics = [
+            cur,
+            flow_to_hsv(flow, top),
+            flow_to_hsv(reduce_to_input(flow, "downsample"), top),
+            flow_to_hsv(reduce_to_input(flow, "crop"), top),
+        ]
         names = [title, "Farneback flow (HSV)", "flow downsampled 64x48", "flow centre crop 64x48"]
         for ax, pic, name in zip(axes[row], pics, names):
             ax.imshow(pic)
@@ -197,8 +227,11 @@ def plot_label_classes(y_train, bins: EqualFrequencyBins):
     a.hist(np.clip(y, lo, hi), bins=80, color="lightgrey")
     for e in bins.edges_:
         a.axvline(e, color="tab:red", lw=0.6)
-    a.set(xlabel="error rate (m/s), clipped to the 0.5-99.5% range", ylabel="training images",
-          title=f"{bins.n_bins} equal-frequency levels")
+    a.set(
+        xlabel="error rate (m/s), clipped to the 0.5-99.5% range",
+        ylabel="training images",
+        title=f"{bins.n_bins} equal-frequency levels",
+    )
     k = np.arange(bins.n_bins)
     b.bar(k, bins.counts_, color="tab:blue")
     b2 = b.twinx()

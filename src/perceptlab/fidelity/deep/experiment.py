@@ -31,8 +31,7 @@ from perceptlab.fidelity.deep.squeezenet import (
 )
 from perceptlab.notebook import check_choice
 
-__all__ = ["SqueezeNetResult", "classifier_inputs", "run_squeezenet", "run_key",
-           "BATCHING"]
+__all__ = ["SqueezeNetResult", "classifier_inputs", "run_squeezenet", "run_key", "BATCHING"]
 
 BATCHING = ("random", "manoeuvre")
 
@@ -43,8 +42,13 @@ def run_key(**settings) -> str:
     return hashlib.sha1(blob).hexdigest()[:10]
 
 
-def classifier_inputs(ds: DeepDataset, splits: dict, source: str = "flow",
-                      reduction: str = "downsample", normalize: bool = True):
+def classifier_inputs(
+    ds: DeepDataset,
+    splits: dict,
+    source: str = "flow",
+    reduction: str = "downsample",
+    normalize: bool = True,
+):
     """{split: (M, 2, 48, 64) float32} for ``source`` in ("flow", "image") and
     ``reduction`` in ("downsample", "crop"); normalised with training statistics when
     ``normalize`` (section 2.2)."""
@@ -71,11 +75,22 @@ class SqueezeNetResult:
     resumed_from: int | None = None
 
 
-def run_squeezenet(ds: DeepDataset, splits: dict, *, n_bins: int = 16, source: str = "flow",
-                   reduction: str = "downsample", normalize: bool = True,
-                   config: TrainConfig | None = None, dropout: float = 0.0,
-                   batching: str = "random", checkpoint_root=None, seed: int = 0,
-                   device: str = "cpu", progress: bool = True) -> SqueezeNetResult:
+def run_squeezenet(
+    ds: DeepDataset,
+    splits: dict,
+    *,
+    n_bins: int = 16,
+    source: str = "flow",
+    reduction: str = "downsample",
+    normalize: bool = True,
+    config: TrainConfig | None = None,
+    dropout: float = 0.0,
+    batching: str = "random",
+    checkpoint_root=None,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: bool = True,
+) -> SqueezeNetResult:
     """Train and score the SqueezeNet classifier (section 3.4); see the module docstring.
 
     ``checkpoint_root``: checkpoints go to ``checkpoint_root/squeezenet_<settings hash>``,
@@ -89,25 +104,44 @@ def run_squeezenet(ds: DeepDataset, splits: dict, *, n_bins: int = 16, source: s
     groups = None
     if batching == "manoeuvre":
         if ds.imu.shape[1] < 6:
-            raise ValueError("parameter 'batching'='manoeuvre' needs gyroscope and "
-                             "accelerometer columns in the IMU stream")
+            raise ValueError(
+                "parameter 'batching'='manoeuvre' needs gyroscope and "
+                "accelerometer columns in the IMU stream"
+            )
         tr = splits["train"]
         groups = manoeuvre_labels(ds.imu[tr, 3:6], ds.imu[tr, 0:3])
     ckpt = None
     if checkpoint_root is not None:
-        key = run_key(n_bins=n_bins, source=source, reduction=reduction, normalize=normalize,
-                      config=asdict(config), dropout=dropout, batching=batching, seed=seed,
-                      n_train=len(splits["train"]))
+        key = run_key(
+            n_bins=n_bins,
+            source=source,
+            reduction=reduction,
+            normalize=normalize,
+            config=asdict(config),
+            dropout=dropout,
+            batching=batching,
+            seed=seed,
+            n_train=len(splits["train"]),
+        )
         ckpt = Path(checkpoint_root) / f"squeezenet_{key}"
     torch.manual_seed(seed)  # the initial weights, too, follow the seed
     model = OdometryErrorSqueezeNet(n_bins=n_bins, in_channels=2, dropout=dropout)
     config = replace(config, is_flow=source == "flow")  # mirrored flows change sign
-    res = train_classifier(model, x["train"], c["train"], x["val"], c["val"], config=config,
-                           groups=groups, checkpoint_dir=ckpt, seed=seed, device=device,
-                           progress=progress)
+    res = train_classifier(
+        model,
+        x["train"],
+        c["train"],
+        x["val"],
+        c["val"],
+        config=config,
+        groups=groups,
+        checkpoint_dir=ckpt,
+        seed=seed,
+        device=device,
+        progress=progress,
+    )
     logits = {s: predict_logits(res.model, x[s], device) for s in splits}
     scores = {s: classifier_scores(bins, logits[s], ds.rate[idx]) for s, idx in splits.items()}
     common = int(np.bincount(c["train"], minlength=n_bins).argmax())
     nominal = float(np.mean(c["val"] == common))
-    return SqueezeNetResult(res.model, bins, res.history, logits, scores, nominal,
-                            res.resumed_from)
+    return SqueezeNetResult(res.model, bins, res.history, logits, scores, nominal, res.resumed_from)

@@ -27,9 +27,18 @@ import numpy as np
 from perceptlab.io import atomic_path, write_json
 
 __all__ = [
-    "FARNEBACK_MATLAB_DEFAULTS", "INPUT_SIZE", "SOURCES", "REDUCTIONS", "farneback_flow",
-    "to_gray", "flow_to_hsv", "flow_frobenius_norm", "reduce_to_input", "InputNormalizer",
-    "sequence_inputs", "cached_sequence_inputs",
+    "FARNEBACK_MATLAB_DEFAULTS",
+    "INPUT_SIZE",
+    "SOURCES",
+    "REDUCTIONS",
+    "farneback_flow",
+    "to_gray",
+    "flow_to_hsv",
+    "flow_frobenius_norm",
+    "reduce_to_input",
+    "InputNormalizer",
+    "sequence_inputs",
+    "cached_sequence_inputs",
 ]
 
 # MATLAB R2017 ``opticalFlowFarneback`` defaults, mapped onto cv2.calcOpticalFlowFarneback:
@@ -39,8 +48,13 @@ __all__ = [
 #   Gaussian flag. MATLAB does not expose the polynomial-expansion sigma; 1.5 is the
 #   value the issue fixes (OpenCV suggests 1.1 for poly_n=5, 1.5 for poly_n=7).
 FARNEBACK_MATLAB_DEFAULTS = {
-    "pyr_scale": 0.5, "levels": 3, "winsize": 15, "iterations": 3, "poly_n": 5,
-    "poly_sigma": 1.5, "flags": cv2.OPTFLOW_FARNEBACK_GAUSSIAN,
+    "pyr_scale": 0.5,
+    "levels": 3,
+    "winsize": 15,
+    "iterations": 3,
+    "poly_n": 5,
+    "poly_sigma": 1.5,
+    "flags": cv2.OPTFLOW_FARNEBACK_GAUSSIAN,
 }
 INPUT_SIZE = (64, 48)  # (width, height) the paper fed to SqueezeNet
 SOURCES = ("flow", "image")
@@ -68,15 +82,26 @@ def farneback_flow(prev: np.ndarray, nxt: np.ndarray, **params) -> np.ndarray:
     """
     unknown = set(params) - set(FARNEBACK_MATLAB_DEFAULTS)
     if unknown:
-        raise ValueError(f"unknown Farneback parameter(s) {sorted(unknown)}; "
-                         f"allowed: {sorted(FARNEBACK_MATLAB_DEFAULTS)}")
+        raise ValueError(
+            f"unknown Farneback parameter(s) {sorted(unknown)}; "
+            f"allowed: {sorted(FARNEBACK_MATLAB_DEFAULTS)}"
+        )
     p = {**FARNEBACK_MATLAB_DEFAULTS, **params}
     a, b = to_gray(prev), to_gray(nxt)
     if a.shape != b.shape:
         raise ValueError(f"frames differ in size: {a.shape} vs {b.shape}")
-    return cv2.calcOpticalFlowFarneback(a, b, None, p["pyr_scale"], p["levels"], p["winsize"],
-                                        p["iterations"], p["poly_n"], p["poly_sigma"],
-                                        p["flags"])
+    return cv2.calcOpticalFlowFarneback(
+        a,
+        b,
+        None,
+        p["pyr_scale"],
+        p["levels"],
+        p["winsize"],
+        p["iterations"],
+        p["poly_n"],
+        p["poly_sigma"],
+        p["flags"],
+    )
 
 
 def flow_to_hsv(flow: np.ndarray, max_magnitude: float | None = None) -> np.ndarray:
@@ -109,11 +134,12 @@ def _centre_crop(a: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     if H < h or W < w:
         raise ValueError(f"cannot centre-crop {W}x{H} to {w}x{h}")
     y0, x0 = (H - h) // 2, (W - w) // 2
-    return a[y0:y0 + h, x0:x0 + w]
+    return a[y0 : y0 + h, x0 : x0 + w]
 
 
-def reduce_to_input(a: np.ndarray, reduction: str = "downsample",
-                    size: tuple[int, int] = INPUT_SIZE) -> np.ndarray:
+def reduce_to_input(
+    a: np.ndarray, reduction: str = "downsample", size: tuple[int, int] = INPUT_SIZE
+) -> np.ndarray:
     """Shrink a flow (H, W, 2) or grey image (H, W) to ``size`` = (w, h), section 2.2.
 
     ``"downsample"`` averages over areas (cv2.INTER_AREA, so a 640x480 flow becomes the
@@ -161,13 +187,22 @@ def _cache_key(image_paths: Sequence[Path], params: dict, size: tuple[int, int])
     for p in image_paths:
         st = Path(p).stat()
         h.update(f"{Path(p).name}:{st.st_size}:{st.st_mtime_ns}\n".encode())
-    return {"version": 1, "farneback": {k: float(v) for k, v in params.items()},
-            "size": list(size), "n_frames": len(image_paths), "images_sha1": h.hexdigest()}
+    return {
+        "version": 1,
+        "farneback": {k: float(v) for k, v in params.items()},
+        "size": list(size),
+        "n_frames": len(image_paths),
+        "images_sha1": h.hexdigest(),
+    }
 
 
-def cached_sequence_inputs(image_paths: Sequence[str | Path], cache_dir: str | Path, *,
-                           size: tuple[int, int] = INPUT_SIZE,
-                           **farneback) -> dict[str, np.ndarray] | None:
+def cached_sequence_inputs(
+    image_paths: Sequence[str | Path],
+    cache_dir: str | Path,
+    *,
+    size: tuple[int, int] = INPUT_SIZE,
+    **farneback,
+) -> dict[str, np.ndarray] | None:
     """The arrays of :func:`sequence_inputs` if its cache in ``cache_dir`` is valid for
     these frames and parameters, else None (nothing is computed or written)."""
     paths = [Path(p) for p in image_paths]
@@ -185,9 +220,14 @@ def cached_sequence_inputs(image_paths: Sequence[str | Path], cache_dir: str | P
     return None
 
 
-def sequence_inputs(image_paths: Sequence[str | Path], cache_dir: str | Path, *,
-                    size: tuple[int, int] = INPUT_SIZE, progress: bool = False,
-                    **farneback) -> dict[str, np.ndarray]:
+def sequence_inputs(
+    image_paths: Sequence[str | Path],
+    cache_dir: str | Path,
+    *,
+    size: tuple[int, int] = INPUT_SIZE,
+    progress: bool = False,
+    **farneback,
+) -> dict[str, np.ndarray]:
     """Every input option of one sequence, computed once and cached on disk (section 2.2).
 
     ``image_paths`` lists the sequence's RGB frames in time order. Frame i's flow is the
@@ -215,23 +255,30 @@ def sequence_inputs(image_paths: Sequence[str | Path], cache_dir: str | Path, *,
     npz, cfg = cache_dir / "inputs.npz", cache_dir / "config.json"
     from tqdm.auto import tqdm
 
-    out: dict[str, list] = {k: [] for k in ("flow_downsample", "flow_crop", "image_downsample",
-                                            "image_crop", "flow_norm")}
+    out: dict[str, list] = {
+        k: []
+        for k in ("flow_downsample", "flow_crop", "image_downsample", "image_crop", "flow_norm")
+    }
     prev = None
     for p in tqdm(paths, desc=f"flow {cache_dir.name}", disable=not progress, leave=False):
         img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise ValueError(f"cannot read image {p}")
-        flow = np.zeros(img.shape + (2,), np.float32) if prev is None else farneback_flow(
-            prev, img, **farneback)
+        flow = (
+            np.zeros(img.shape + (2,), np.float32)
+            if prev is None
+            else farneback_flow(prev, img, **farneback)
+        )
         pair = np.stack([prev if prev is not None else img, img], axis=-1) / np.float32(255)
         for red in REDUCTIONS:
             out[f"flow_{red}"].append(reduce_to_input(flow, red, size).transpose(2, 0, 1))
             out[f"image_{red}"].append(reduce_to_input(pair, red, size).transpose(2, 0, 1))
         out["flow_norm"].append(flow_frobenius_norm(flow))
         prev = img
-    arrays = {k: np.asarray(v, dtype=np.float64 if k == "flow_norm" else np.float32)
-              for k, v in out.items()}
+    arrays = {
+        k: np.asarray(v, dtype=np.float64 if k == "flow_norm" else np.float32)
+        for k, v in out.items()
+    }
     with atomic_path(npz) as tmp:
         np.savez(tmp, **arrays)
     write_json(cfg, key)

@@ -30,8 +30,16 @@ from perceptlab.fidelity.deep.batches import TensorBatches
 from perceptlab.fidelity.deep.squeezenet import OdometryErrorSqueezeNet
 from perceptlab.train import FitResult, fit
 
-__all__ = ["ImuFlowLSTM", "ConvLSTMClassifier", "SqueezeNetLSTM", "training_windows",
-           "cover_windows", "fit_sequence_model", "predict_frames", "locally_weighted_average"]
+__all__ = [
+    "ImuFlowLSTM",
+    "ConvLSTMClassifier",
+    "SqueezeNetLSTM",
+    "training_windows",
+    "cover_windows",
+    "fit_sequence_model",
+    "predict_frames",
+    "locally_weighted_average",
+]
 
 
 class ImuFlowLSTM(nn.Module):
@@ -64,15 +72,26 @@ class ConvLSTMClassifier(nn.Module):
 
     input_keys = ("flow", "imu")
 
-    def __init__(self, n_bins: int = 100, in_channels: int = 2, input_hw=(48, 64),
-                 n_imu: int = 9, conv_channels: int = 16, kernel: int = 5, stride: int = 4,
-                 imu_features: int = 64, hidden: int = 512, num_layers: int = 3):
+    def __init__(
+        self,
+        n_bins: int = 100,
+        in_channels: int = 2,
+        input_hw=(48, 64),
+        n_imu: int = 9,
+        conv_channels: int = 16,
+        kernel: int = 5,
+        stride: int = 4,
+        imu_features: int = 64,
+        hidden: int = 512,
+        num_layers: int = 3,
+    ):
         super().__init__()
         self.conv = nn.Conv2d(in_channels, conv_channels, kernel, stride=stride)
         oh, ow = ((s - kernel) // stride + 1 for s in input_hw)
         self.imu_dense = nn.Linear(n_imu, imu_features)
-        self.lstm = nn.LSTM(conv_channels * oh * ow + imu_features, hidden,
-                            num_layers=num_layers, batch_first=True)
+        self.lstm = nn.LSTM(
+            conv_channels * oh * ow + imu_features, hidden, num_layers=num_layers, batch_first=True
+        )
         self.head = nn.Linear(hidden, n_bins)
 
     def forward(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -92,8 +111,13 @@ class SqueezeNetLSTM(nn.Module):
 
     input_keys = ("flow", "imu")
 
-    def __init__(self, squeezenet: OdometryErrorSqueezeNet | None = None, n_imu: int = 9,
-                 hidden: int = 128, num_layers: int = 1):
+    def __init__(
+        self,
+        squeezenet: OdometryErrorSqueezeNet | None = None,
+        n_imu: int = 9,
+        hidden: int = 128,
+        num_layers: int = 1,
+    ):
         super().__init__()
         self.squeezenet = squeezenet if squeezenet is not None else OdometryErrorSqueezeNet()
         self.lstm = nn.LSTM(512 + n_imu, hidden, num_layers=num_layers, batch_first=True)
@@ -102,8 +126,10 @@ class SqueezeNetLSTM(nn.Module):
     def param_groups(self, lr_cnn: float = 2e-4, lr_rnn: float = 1e-2) -> list[dict]:
         """Adam parameter groups: SqueezeNet features at ``lr_cnn``, the rest at ``lr_rnn``."""
         rnn = list(self.lstm.parameters()) + list(self.head.parameters())
-        return [{"params": list(self.squeezenet.features.parameters()), "lr": lr_cnn},
-                {"params": rnn, "lr": lr_rnn}]
+        return [
+            {"params": list(self.squeezenet.features.parameters()), "lr": lr_cnn},
+            {"params": rnn, "lr": lr_rnn},
+        ]
 
     def forward(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         f = batch["flow"]
@@ -132,7 +158,7 @@ def training_windows(frames, seq_ids, T: int = 10, stride: int = 1) -> np.ndarra
     every frame. Runs shorter than T give no window.
     """
     seq = np.asarray(seq_ids)
-    out = [run[s:s + T] for run in _runs(frames, seq) for s in range(0, len(run) - T + 1, stride)]
+    out = [run[s : s + T] for run in _runs(frames, seq) for s in range(0, len(run) - T + 1, stride)]
     if not out:
         raise ValueError(f"no run of {T} consecutive frames in this split; lower 'T'")
     return np.stack(out).astype(np.int64)
@@ -151,7 +177,7 @@ def cover_windows(frames, seq_ids, T: int = 10) -> np.ndarray:
         starts = list(range(0, len(run) - T + 1, T))
         if starts[-1] != len(run) - T:
             starts.append(len(run) - T)
-        out += [run[s:s + T] for s in starts]
+        out += [run[s : s + T] for s in starts]
     if not out:
         raise ValueError(f"no run of {T} consecutive frames to predict; lower 'T'")
     return np.stack(out).astype(np.int64)
@@ -162,8 +188,13 @@ def _gather(inputs: dict[str, torch.Tensor], keys: Sequence[str], idx: torch.Ten
 
 
 @torch.no_grad()
-def predict_frames(model: nn.Module, inputs: dict[str, torch.Tensor], windows: np.ndarray,
-                   device="cpu", batch_size: int = 64) -> tuple[np.ndarray, np.ndarray]:
+def predict_frames(
+    model: nn.Module,
+    inputs: dict[str, torch.Tensor],
+    windows: np.ndarray,
+    device="cpu",
+    batch_size: int = 64,
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-frame outputs of a sequence model over ``windows`` (W, T).
 
     Returns (frames (M,) sorted unique frame indices, outputs (M,) or (M, K)); a frame in
@@ -174,7 +205,7 @@ def predict_frames(model: nn.Module, inputs: dict[str, torch.Tensor], windows: n
     outs = []
     w = torch.as_tensor(windows)
     for i in range(0, len(w), batch_size):
-        outs.append(model(_gather(inputs, model.input_keys, w[i:i + batch_size], device)).cpu())
+        outs.append(model(_gather(inputs, model.input_keys, w[i : i + batch_size], device)).cpu())
     model.train(was)
     out = torch.cat(outs).numpy()
     flat_f, flat_o = windows.reshape(-1), out.reshape((-1,) + out.shape[2:])
@@ -182,12 +213,26 @@ def predict_frames(model: nn.Module, inputs: dict[str, torch.Tensor], windows: n
     return frames, flat_o[::-1][pos]
 
 
-def fit_sequence_model(model: nn.Module, inputs: dict[str, torch.Tensor],
-                       train_windows: np.ndarray, *, target: torch.Tensor, loss: str,
-                       param_groups=None, lr: float = 1e-3, iterations: int = 300,
-                       eval_every: int = 50, batch_size: int = 32, evaluate=None,
-                       checkpoint_dir=None, resume: bool = True, seed: int = 0,
-                       device="cpu", progress: bool = True, desc: str = "RNN") -> FitResult:
+def fit_sequence_model(
+    model: nn.Module,
+    inputs: dict[str, torch.Tensor],
+    train_windows: np.ndarray,
+    *,
+    target: torch.Tensor,
+    loss: str,
+    param_groups=None,
+    lr: float = 1e-3,
+    iterations: int = 300,
+    eval_every: int = 50,
+    batch_size: int = 32,
+    evaluate=None,
+    checkpoint_dir=None,
+    resume: bool = True,
+    seed: int = 0,
+    device="cpu",
+    progress: bool = True,
+    desc: str = "RNN",
+) -> FitResult:
     """Train a sequence model on random windows with Adam (iteration-based, checkpointed).
 
     ``target`` (N,) per frame: float rates for ``loss="rmse"`` (sqrt of the mean squared
@@ -200,8 +245,7 @@ def fit_sequence_model(model: nn.Module, inputs: dict[str, torch.Tensor],
         raise ValueError(f"parameter 'loss' must be 'rmse' or 'ce', got {loss!r}")
     w = torch.as_tensor(train_windows)
     batches = TensorBatches(w, w, batch_size, seed=seed)
-    opt = torch.optim.Adam(param_groups if param_groups is not None else model.parameters(),
-                           lr=lr)
+    opt = torch.optim.Adam(param_groups if param_groups is not None else model.parameters(), lr=lr)
 
     def loss_fn(m, batch, dev):
         idx = batch[0]
@@ -211,10 +255,22 @@ def fit_sequence_model(model: nn.Module, inputs: dict[str, torch.Tensor],
         return nn.functional.cross_entropy(out.flatten(0, 1), y.flatten())
 
     epochs = max(1, -(-iterations // eval_every))
-    return fit(model, batches, loss_fn=loss_fn, optimizer=opt, epochs=epochs,
-               evaluate=(lambda m, _v, _d: evaluate(m)) if evaluate else None,
-               steps_per_epoch=eval_every, checkpoint_dir=checkpoint_dir, resume=resume,
-               seed=seed, device=device, progress=progress, grad_clip=1.0, desc=desc)
+    return fit(
+        model,
+        batches,
+        loss_fn=loss_fn,
+        optimizer=opt,
+        epochs=epochs,
+        evaluate=(lambda m, _v, _d: evaluate(m)) if evaluate else None,
+        steps_per_epoch=eval_every,
+        checkpoint_dir=checkpoint_dir,
+        resume=resume,
+        seed=seed,
+        device=device,
+        progress=progress,
+        grad_clip=1.0,
+        desc=desc,
+    )
 
 
 def locally_weighted_average(y, span: int = 15, groups=None) -> np.ndarray:
@@ -236,7 +292,7 @@ def locally_weighted_average(y, span: int = 15, groups=None) -> np.ndarray:
     cut = np.flatnonzero(np.diff(groups) != 0) + 1
     for seg in np.split(np.arange(len(y)), cut):
         o = len(k) // 2  # k is symmetric with odd length: centre the full convolution
-        num = np.convolve(y[seg], k)[o:o + len(seg)]
-        den = np.convolve(np.ones(len(seg)), k)[o:o + len(seg)]
+        num = np.convolve(y[seg], k)[o : o + len(seg)]
+        den = np.convolve(np.ones(len(seg)), k)[o : o + len(seg)]
         out[seg] = num / den
     return out

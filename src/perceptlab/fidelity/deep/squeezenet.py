@@ -92,8 +92,10 @@ class TrainConfig:
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
                 raise ValueError(f"parameter {name!r} must be a positive integer, got {v!r}")
         if self.lr <= 0 or not 0 < self.lr_decay <= 1 or self.weight_decay < 0:
-            raise ValueError(f"bad optimiser settings lr={self.lr}, lr_decay={self.lr_decay}, "
-                             f"weight_decay={self.weight_decay}")
+            raise ValueError(
+                f"bad optimiser settings lr={self.lr}, lr_decay={self.lr_decay}, "
+                f"weight_decay={self.weight_decay}"
+            )
 
 
 @torch.no_grad()
@@ -102,7 +104,7 @@ def predict_logits(model: nn.Module, x, device="cpu", batch_size: int = 512) -> 
     was = model.training
     model.eval()
     x = torch.as_tensor(x, dtype=torch.float32)
-    out = [model(x[i:i + batch_size].to(device)).cpu() for i in range(0, len(x), batch_size)]
+    out = [model(x[i : i + batch_size].to(device)).cpu() for i in range(0, len(x), batch_size)]
     model.train(was)
     return torch.cat(out).numpy()
 
@@ -111,9 +113,21 @@ def _accuracy(model, x, c, device) -> float:
     return float((predict_logits(model, x, device).argmax(1) == np.asarray(c)).mean())
 
 
-def train_classifier(model: nn.Module, x_train, c_train, x_val, c_val, *, config: TrainConfig,
-                     groups=None, checkpoint_dir=None, resume: bool = True, seed: int = 0,
-                     device: str = "cpu", progress: bool = True) -> FitResult:
+def train_classifier(
+    model: nn.Module,
+    x_train,
+    c_train,
+    x_val,
+    c_val,
+    *,
+    config: TrainConfig,
+    groups=None,
+    checkpoint_dir=None,
+    resume: bool = True,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: bool = True,
+) -> FitResult:
     """Train ``model`` on classes ``c_train`` (N,) of inputs ``x_train`` (N, C, h, w).
 
     Returns :class:`perceptlab.train.FitResult`; its history has one entry per
@@ -129,11 +143,12 @@ def train_classifier(model: nn.Module, x_train, c_train, x_val, c_val, *, config
     xv = torch.as_tensor(np.asarray(x_val), dtype=torch.float32)
     cv = torch.as_tensor(np.asarray(c_val), dtype=torch.long)
     batches = TensorBatches(xt, ct, config.batch_size, seed=seed, groups=groups)
-    sub = np.random.default_rng(seed).permutation(len(xt))[:config.train_eval_max]
+    sub = np.random.default_rng(seed).permutation(len(xt))[: config.train_eval_max]
     x_sub, c_sub = xt[sub], ct[sub]
     opt = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=config.decay_every,
-                                            gamma=config.lr_decay)
+    sched = torch.optim.lr_scheduler.StepLR(
+        opt, step_size=config.decay_every, gamma=config.lr_decay
+    )
     ce = nn.CrossEntropyLoss()
 
     def loss_fn(m, batch, dev):
@@ -146,15 +161,30 @@ def train_classifier(model: nn.Module, x_train, c_train, x_val, c_val, *, config
 
     def evaluate(m, _val, dev):
         logits = torch.from_numpy(predict_logits(m, xv, dev))
-        return {"train_accuracy": _accuracy(m, x_sub, c_sub, dev),
-                "val_accuracy": float((logits.argmax(1) == cv).float().mean()),
-                "val_loss": float(ce(logits, cv))}
+        return {
+            "train_accuracy": _accuracy(m, x_sub, c_sub, dev),
+            "val_accuracy": float((logits.argmax(1) == cv).float().mean()),
+            "val_loss": float(ce(logits, cv)),
+        }
 
     epochs = max(1, -(-config.iterations // config.eval_every))
-    res = fit(model, batches, loss_fn=loss_fn, optimizer=opt, epochs=epochs,
-              evaluate=evaluate, scheduler=sched, scheduler_interval="batch",
-              steps_per_epoch=config.eval_every, checkpoint_dir=checkpoint_dir, resume=resume,
-              seed=seed, device=device, progress=progress, desc="SqueezeNet")
+    res = fit(
+        model,
+        batches,
+        loss_fn=loss_fn,
+        optimizer=opt,
+        epochs=epochs,
+        evaluate=evaluate,
+        scheduler=sched,
+        scheduler_interval="batch",
+        steps_per_epoch=config.eval_every,
+        checkpoint_dir=checkpoint_dir,
+        resume=resume,
+        seed=seed,
+        device=device,
+        progress=progress,
+        desc="SqueezeNet",
+    )
     for h in res.history:
         h["iteration"] = (int(h["epoch"]) + 1) * config.eval_every
     return res

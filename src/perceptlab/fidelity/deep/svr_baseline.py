@@ -24,8 +24,9 @@ from perceptlab.fidelity.feature_memo import memo_covers, memo_path
 __all__ = ["svr_features", "run_svr"]
 
 
-def svr_features(ds: DeepDataset, cache_root, progress: bool = False,
-                 processes: int = 1) -> np.ndarray:
+def svr_features(
+    ds: DeepDataset, cache_root, progress: bool = False, processes: int = 1
+) -> np.ndarray:
     """(N, D) classical features of every row's image, through the per-image memo
     ``cache_root/<sequence>/image_features.npz`` that notebook 01 fills too; sequences
     with images missing from their memo are computed ``processes`` at a time."""
@@ -49,8 +50,12 @@ def svr_features(ds: DeepDataset, cache_root, progress: bool = False,
 
         jobs = [(*job[:2], False, "") for _, _, job in todo]
         with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
-            done = tqdm(pool.imap(features_job, jobs), total=len(jobs), disable=not progress,
-                        desc=f"features ({len(jobs)} sequences, {processes} processes)")
+            done = tqdm(
+                pool.imap(features_job, jobs),
+                total=len(jobs),
+                disable=not progress,
+                desc=f"features ({len(jobs)} sequences, {processes} processes)",
+            )
             for (s, rows, _), feats in zip(todo, done):
                 blocks[s] = (rows, feats)
     out = np.zeros((len(ds), blocks[0][1].shape[1]))
@@ -59,8 +64,9 @@ def svr_features(ds: DeepDataset, cache_root, progress: bool = False,
     return out
 
 
-def run_svr(ds: DeepDataset, splits: dict, features: np.ndarray, seed: int = 0,
-            label: str = "rate") -> BaselineResult:
+def run_svr(
+    ds: DeepDataset, splits: dict, features: np.ndarray, seed: int = 0, label: str = "rate"
+) -> BaselineResult:
     """Gaussian-kernel SVR on the training rows; predictions and scores on val and test.
 
     ``label``: "rate" (the error-norm rate every model here predicts) or "rate_mean_axes"
