@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from perceptlab.accel import FastPath
 from perceptlab.io import atomic_path
 from perceptlab.seeding import seed_everything
 
@@ -249,6 +250,7 @@ def fit(
     step_fn: Callable | None = None,
     grad_clip: float | None = None,
     desc: str = "train",
+    fast: FastPath | None = None,
 ) -> FitResult:
     """Train ``model`` for ``epochs`` epochs and return a :class:`FitResult`.
 
@@ -287,6 +289,13 @@ def fit(
     seed
         ``seed_everything(seed)`` is called first, so the same seed gives the same
         history.
+    fast
+        A :class:`perceptlab.accel.FastPath` (default: eager fp32). The model is put in
+        its memory layout, the default step's ``loss_fn`` runs under its autocast (the
+        loss is cast back to fp32 before backward; fp16 uses a gradient scaler). A
+        ``step_fn`` or ``evaluate`` that wants the low precision enters
+        ``fast.autocast()`` itself. ``fast.compile`` is refused (it renames the
+        checkpoint keys).
     """
     if epochs < 1:
         raise ValueError(f"epochs must be >= 1, got {epochs}")
@@ -305,6 +314,11 @@ def fit(
     seed_everything(seed)
     device = torch.device(device)
     model.to(device)
+    fast = fast or FastPath(device_type=device.type)
+    if fast.compile:
+        raise ValueError("fit does not compile models (checkpoint keys would change)")
+    fast.prepare(model)
+    scaler = torch.amp.GradScaler(device.type) if fast.needs_grad_scaler else None
     ckpt_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
     keep_all = callable(select)
     snapshots: list[dict[str, torch.Tensor]] = []  # per-epoch weights, callable select only
@@ -388,16 +402,26 @@ def fit(
                 loss_val = float(logs.pop("loss", float("nan")))
             else:
                 optimizer.zero_grad(set_to_none=True)
-                out = loss_fn(model, batch, device)
+                with fast.autocast():
+                    out = loss_fn(model, batch, device)
                 loss, logs = (out, {}) if isinstance(out, torch.Tensor) else out
+                loss = loss.float()
                 if not torch.isfinite(loss.detach()).all():
                     raise FloatingPointError(
                         f"non-finite loss {loss.item()} at epoch {epoch}, batch {i}"
                     )
-                loss.backward()
+                if scaler is not None:
+                    scaler.scale(loss).backward()
+                    scaler.unscale_(optimizer)
+                else:
+                    loss.backward()
                 if grad_clip is not None:
                     torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
-                optimizer.step()
+                if scaler is not None:
+                    scaler.step(optimizer)
+                    scaler.update()
+                else:
+                    optimizer.step()
                 loss_val = float(loss.detach())
             losses.append(loss_val)
             for k, v in logs.items():
