@@ -49,6 +49,8 @@ def check_range(name: str, value: Any, lo=None, hi=None, integer: bool = False) 
     )
     if isinstance(value, bool) or not ok_type:
         raise ValueError(f"parameter {name!r} must be {kind}, got {value!r}")
+    if not np.isfinite(value):
+        raise ValueError(f"parameter {name!r} must be finite, got {value!r}")
     if (lo is not None and value < lo) or (hi is not None and value > hi):
         raise ValueError(f"parameter {name!r} must be in [{lo}, {hi}], got {value!r}")
     return value
@@ -99,11 +101,18 @@ class NotebookRun:
     rng: np.random.Generator
     started: float = field(default_factory=time.perf_counter)
     notes: list[str] = field(default_factory=list)
+    settings: dict = field(default_factory=dict)
 
     @property
     def data_label(self) -> str:
         """'stub', 'synthetic twin', or the real dataset's path: said in every table."""
         return DATA_LABELS.get(self.profile, str(self.data_dir))
+
+    def params(self, declared: Params, values: dict[str, Any]) -> Settings:
+        """Resolve the notebook's declared knobs for this run's profile (see
+        :class:`Params`); the result is kept and written to metrics.json as ``settings``."""
+        self.settings = declared.resolve(self.profile, values)
+        return self.settings
 
     def note(self, text: str) -> None:
         """Record a caveat (printed now, kept in metrics.json and the report)."""
@@ -149,6 +158,7 @@ class NotebookRun:
             "table": table,
             "claims": claims or [],
             "notes": self.notes,
+            "settings": dict(self.settings),
             "git_commit": git_commit(),
             "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
             "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
@@ -205,3 +215,161 @@ def start(
         f"device={run.device} seed={seed} -> {run.output_dir}"
     )
     return run
+
+
+# --- declared parameters -------------------------------------------------------------
+
+_KINDS = ("int", "float", "bool", "str", "choice", "list", "path")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One notebook knob, declared once: name, per-profile default, type, range and help.
+
+    default   a value for every profile, or a dict ``{"tiny": .., "full": .., "real": ..}``
+              (``real`` falls back to ``full``); a profile without a default must be set.
+    kind      "int" | "float" | "bool" | "str" | "choice" | "list" | "path".
+    lo, hi    inclusive bounds of an int or float (or of every item of a list).
+    choices   the allowed values of a "choice" (or of every item of a list).
+    item      the item type of a "list": "int", "float" or "str". A string value is split
+              on commas, so ``papermill -p regressors SVR,GP`` works.
+    help      one line, shown by :meth:`Params.describe` and in error messages.
+    """
+
+    name: str
+    default: Any
+    kind: str = "float"
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple | None = None
+    item: str = "str"
+    help: str = ""
+
+    def __post_init__(self):
+        if self.kind not in _KINDS:
+            raise ValueError(f"Param {self.name!r}: kind must be one of {_KINDS}")
+        if self.kind == "choice" and not self.choices:
+            raise ValueError(f"Param {self.name!r}: a 'choice' needs choices")
+
+    def default_for(self, profile: str) -> Any:
+        """The default of ``profile`` (``real`` falls back to ``full``)."""
+        if not isinstance(self.default, dict):
+            return self.default
+        if profile in self.default:
+            return self.default[profile]
+        if profile == "real" and "full" in self.default:
+            return self.default["full"]
+        raise ValueError(f"parameter {self.name!r} has no default for profile {profile!r}; set it")
+
+    def check(self, value: Any) -> Any:
+        """``value`` validated (and a comma-separated string turned into a list)."""
+        n = self.name
+        if self.kind == "int":
+            return check_range(n, value, self.lo, self.hi, integer=True)
+        if self.kind == "float":
+            return float(check_range(n, value, self.lo, self.hi))
+        if self.kind == "bool":
+            if not isinstance(value, bool | np.bool_):
+                raise ValueError(f"parameter {n!r} must be True or False, got {value!r}")
+            return bool(value)
+        if self.kind == "choice":
+            return check_choice(n, value, self.choices)
+        if self.kind in ("str", "path"):
+            if not isinstance(value, str | Path):
+                raise ValueError(f"parameter {n!r} must be a string, got {value!r}")
+            return Path(value).expanduser() if self.kind == "path" else str(value)
+        # list
+        if isinstance(value, str):
+            value = [v.strip() for v in value.split(",") if v.strip()]
+        if not isinstance(value, list | tuple):
+            raise ValueError(f"parameter {n!r} must be a list, got {value!r}")
+        out = []
+        for i, v in enumerate(value):
+            if self.item in ("int", "float") and isinstance(v, str):
+                try:
+                    v = int(v) if self.item == "int" else float(v)
+                except ValueError:
+                    raise ValueError(
+                        f"parameter {n!r} item {i} must be {self.item}, got {v!r}"
+                    ) from None
+            if self.choices is not None:
+                check_choice(f"{n}[{i}]", v, self.choices)
+            out.append(Param(f"{n}[{i}]", None, kind=self.item, lo=self.lo, hi=self.hi).check(v))
+        return out
+
+
+class Params:
+    """A notebook's declared knobs. ``resolve`` turns the parameters cell's values into a
+    :class:`Settings` (attribute access) with every default applied and every value
+    checked; a bad or unknown name raises naming the parameter."""
+
+    def __init__(self, *params: Param):
+        names = [p.name for p in params]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"parameters declared twice: {sorted(dup)}")
+        self.params = {p.name: p for p in params}
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.params)
+
+    def resolve(self, profile: str, values: dict[str, Any]) -> Settings:
+        """Values (``None`` = the profile's default) -> checked :class:`Settings`.
+
+        ``values`` may be the notebook's ``globals()``: only declared names are read.
+        """
+        check_choice("profile", profile, PROFILES)
+        out = {}
+        for name, p in self.params.items():
+            v = values.get(name)
+            out[name] = p.check(p.default_for(profile) if v is None else v)
+        return Settings(out)
+
+    def describe(self) -> str:
+        """A Markdown table of the knobs: name, tiny and full defaults, help."""
+        rows = []
+        for p in self.params.values():
+            d = p.default if isinstance(p.default, dict) else {"tiny": p.default, "full": p.default}
+            rows.append(
+                {"parameter": p.name, "tiny": d.get("tiny"), "full": d.get("full"), "help": p.help}
+            )
+        return markdown_table(rows)
+
+
+class Settings(dict):
+    """Resolved notebook knobs: a dict with attribute access (``S.epochs``)."""
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(f"no parameter {name!r}; declared: {sorted(self)}") from None
+
+
+def _cell(value: Any, digits: int) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float | np.floating):
+        if not np.isfinite(value):
+            return str(value)
+        return f"{value:.{digits}g}"
+    if isinstance(value, list | tuple):
+        return ", ".join(_cell(v, digits) for v in value)
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_table(rows: list[dict], columns: list[str] | None = None, digits: int = 4) -> str:
+    """Rows of dicts -> a GitHub Markdown table (floats to ``digits`` significant digits,
+    None as an en dash, ``|`` escaped). ``columns`` picks and orders the keys (default:
+    the keys of the first row, then any new key of later rows)."""
+    if columns is None:
+        columns = []
+        for r in rows:
+            columns += [k for k in r if k not in columns]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for r in rows:
+        lines.append("| " + " | ".join(_cell(r.get(c), digits) for c in columns) + " |")
+    return "\n".join(lines)
