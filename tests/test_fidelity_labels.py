@@ -15,6 +15,7 @@ from perceptlab.fidelity import (
     finite_difference,
     labels_from_files,
 )
+from perceptlab.fidelity.labels import rpe_rate
 from perceptlab.geometry import rotmat_to_quat
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "real_data" / "tum_fr1_xyz"
@@ -99,3 +100,20 @@ def test_real_tum_rgbdslam_labels():
     assert np.allclose(lab2.rate[:n], lab.rate[:n], atol=1e-4)
     assert abs(lab2.ate_rmse - lab.ate_rmse) < 1e-5
     assert np.isfinite(lab.rate).all() and np.abs(lab.rate).mean() < 0.2
+
+
+def test_rpe_rate_is_alignment_free_and_measures_drift():
+    t, xyz = _loop(n=300)
+    R = Rotation.from_euler("zyx", [40, -10, 25], degrees=True).as_matrix()
+    gt = _traj(t, xyz).poses()
+    moved = _traj(t, (xyz - 0.5) @ R.T + [3, -1, 2], np.tile(R, (len(t), 1, 1))).poses()
+    assert np.abs(rpe_rate(t, moved, gt, 0.5)).max() < 1e-9  # any rigid motion: no drift
+    # drift at 0.03 m/s along x from t = 5 s on (the camera keeps its orientation)
+    drift = np.where(t[:, None] > 5.0, np.outer(t - 5.0, [0.03, 0, 0]), 0.0)
+    r = rpe_rate(t, _traj(t, xyz + drift).poses(), gt, 0.5)
+    assert np.allclose(r[(t > 5.4) & (t < t[-1] - 0.4)], 0.03, atol=1e-6)
+    assert np.abs(r[t < 4.6]).max() < 1e-9 and (r >= 0).all()
+    lab = error_rate_labels(_traj(t, xyz + drift), _traj(t, xyz), rpe_window_s=0.5)
+    assert np.allclose(lab.rpe_rate, r)
+    with pytest.raises(ValueError, match="window_s"):
+        rpe_rate(t, gt, gt, 0.0)

@@ -112,3 +112,44 @@ def test_gyro_fallback_integrates_the_rotation(room):
     T, info = vo.track(blank, d, 1 / 30, gyro=gyro)
     assert not info.tracked
     assert np.allclose(T[:3, :3], so3_exp(w / 30), atol=1e-9)
+
+
+def _imu_rows(poses, t, a_bias=(0.0, 0.0, 0.0), per_frame=4):
+    """Camera-frame IMU rows (t, f, w, gdir) of a camera moving with constant velocity and
+    fixed attitude: specific force R^T g e3 (+ bias), no rotation, gravity R^T (-e3)."""
+    R = poses[0][:3, :3]
+    f = R.T @ np.array([0, 0, 9.81]) + np.asarray(a_bias)
+    g = R.T @ np.array([0, 0, -1.0])
+    out = []
+    for i in range(len(t)):
+        if i == 0:
+            out.append(np.array([[t[0], *f, 0, 0, 0, *g]]))
+            continue
+        ts = np.linspace(t[i - 1], t[i], per_frame + 1)
+        out.append(np.array([[s, *f, 0, 0, 0, *g] for s in ts]))
+    return out
+
+
+def test_imu_fallback_dead_reckons_through_a_blank_stretch(room):
+    prims, cam = room
+    poses = _path(n=21)  # 1.5 cm per frame at 30 Hz: 0.45 m/s
+    t = np.arange(21) / 30
+    sheet = Rectangle((3.0, 2.6, 1.4), (1, 0, 0), (0, 0, 1), (6.0, 3.0), tx.white_sheet(), 5, 99)
+    frames = _frames(prims, cam, poses[:6]) + _frames(prims + [sheet], cam, poses[6:])
+    true_rel = se3_inverse(poses[0]) @ poses[-1]
+    errors = {}
+    for name, bias in (("clean", (0, 0, 0)), ("biased", (0.5, 0, 0))):
+        vo = RGBDOdometry(cam.K, fallback="imu")
+        imu = _imu_rows(poses, t, bias)
+        infos = []
+        for i, (g, d) in enumerate(frames):
+            T, info = vo.track(g, d, t[i], imu=imu[i])
+            infos.append(info)
+        assert all(x.tracked for x in infos[:6]) and not any(x.tracked for x in infos[7:])
+        errors[name] = np.linalg.norm(T[:3, 3] - true_rel[:3, 3])
+    # 0.5 s blind: the clean IMU carries the fitted velocity on; a 0.5 m/s^2 bias adds
+    # about 0.5 * 0.5 * 0.5^2 = 6 cm
+    assert errors["clean"] < 0.03, errors  # 30 cm travelled; the fitted velocity is noisy
+    assert errors["biased"] > errors["clean"] + 0.03, errors
+    with pytest.raises(ValueError, match="IMU samples"):
+        RGBDOdometry(cam.K, fallback="imu").track(*frames[0], 0.0)

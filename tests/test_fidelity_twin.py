@@ -30,7 +30,7 @@ TINY = TwinConfig(n_flights=1, duration_s=1.0, width=64, height=48, fps=10.0, im
 def flight():
     _, sheets = tango_room(0)
     rng = np.random.default_rng(1)
-    wp = plan_waypoints(rng, (6.0, 6.0, 3.0), sheets, 20.0, p_sheet=0.5)
+    wp = plan_waypoints(rng, (6.0, 6.0, 3.0), sheets, 20.0, sheet_share=0.3)
     return sample_flight(*wp, np.arange(0, 20.0, 1 / 120)), sheets
 
 
@@ -76,6 +76,28 @@ def test_imu_physics(flight):
     noisy = imu_measurements(fl, np.random.default_rng(0))
     assert 0.03 < np.std(noisy[hover, 0] - f[hover, 0]) < 0.3
     assert np.allclose(body_rates(fl.R_wb, fl.t), w)
+
+
+def test_every_flight_spends_its_share_on_sheet_passes():
+    _, sheets = tango_room(0)
+
+    def hover_share(seed, share):
+        """Share of the flight hovering within 1.5 m of a sheet."""
+        times, pos, _ = plan_waypoints(
+            np.random.default_rng(seed), (6.0, 6.0, 3.0), sheets, 30.0, sheet_share=share
+        )
+        near = np.array(
+            [min(np.linalg.norm((p - s.center)[:2]) for s in sheets) < 1.5 for p in pos[1:]]
+        )
+        still = np.diff(times) * (np.linalg.norm(np.diff(pos, axis=0), axis=1) < 1e-9)
+        return float(np.sum(still * near)) / times[-1]
+
+    quota = [hover_share(seed, 0.2) for seed in range(6)]
+    free = [hover_share(seed, 0.0) for seed in range(6)]
+    # every flight hovers in front of sheets; the quota counts the approach too, so the
+    # hovers alone take less than the share
+    assert min(quota) > 0.03 and max(quota) < 0.2, quota
+    assert np.mean(quota) > 2 * np.mean(free), (quota, free)
 
 
 def test_sheet_passes_face_a_sheet():

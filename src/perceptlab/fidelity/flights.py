@@ -45,58 +45,105 @@ def plan_waypoints(
     room_size,
     sheets,
     duration_s: float,
-    p_sheet: float = 0.35,
+    sheet_share: float = 0.2,
     margin: float = 1.2,
     z_range=(0.9, 1.9),
     speed: float = 0.6,
     yaw_rate: float = 0.9,
+    sheet_distance=(0.4, 1.1),
+    sheet_angle_deg: float = 30.0,
+    sheet_hover=(0.8, 2.2),
 ):
     """Waypoints (times (K,), positions (K, 3), yaws (K,)) covering ``duration_s``.
 
-    Each move goes to a random point (margin ``margin`` m from the walls) looking at a
-    random wall point, or, with probability ``p_sheet``, to 0.7-1.2 m in front of a
-    sheet (``sheets``: rectangles with ``center`` and inward ``normal``) looking at it.
-    Move time = distance / ``speed`` + turn / ``yaw_rate``, plus a hover of 0-1.5 s.
+    Each move goes either to a random point (``margin`` m from the walls) looking at a
+    random wall point, or on a *sheet pass*: to ``sheet_distance`` m in front of a sheet
+    (``sheets``: rectangles with ``center`` and inward ``normal``), off its normal by up to
+    ``sheet_angle_deg``, looking at it and hovering there for ``sheet_hover`` s. A sheet
+    pass is chosen whenever the time spent on sheet passes so far is below ``sheet_share``
+    of the elapsed time and the last move was not one (a quota rather than a coin, so that
+    every flight, short or long, spends about that share looking at sheets, in stretches of
+    a few seconds); the sheets take turns in a random order.
+    Move time = distance / ``speed`` + turn / ``yaw_rate``; a random hover of 0-1.5 s
+    follows every other move.
     """
     W, D, _ = room_size
     lo, hi = np.array([margin, margin, z_range[0]]), np.array([W - margin, D - margin, z_range[1]])
+    order = list(rng.permutation(len(sheets))) if sheets else []
 
-    def pick():
-        """Next waypoint and the point it looks at."""
-        if sheets and rng.random() < p_sheet:
-            s = sheets[rng.integers(len(sheets))]
-            q = s.center + s.normal * rng.uniform(0.7, 1.2) + rng.normal(0, 0.15, 3) * [1, 1, 0.5]
-            q = np.clip(q, [0.6, 0.6, z_range[0]], [W - 0.6, D - 0.6, z_range[1]])
-            return q, s.center + rng.normal(0, 0.2, 3)
+    def pick_sheet(k: int):
+        """A pose in front of sheet number ``k`` of the rota, and the point it looks at."""
+        s = sheets[order[k % len(order)]]
+        a = np.deg2rad(rng.uniform(-sheet_angle_deg, sheet_angle_deg))
+        n = np.array([s.normal[0], s.normal[1], 0.0])
+        n /= np.linalg.norm(n)
+        d = np.array([np.cos(a) * n[0] - np.sin(a) * n[1], np.sin(a) * n[0] + np.cos(a) * n[1], 0])
+        q = s.center + d * rng.uniform(*sheet_distance)
+        q[2] = rng.uniform(*z_range)
+        q = np.clip(q, [0.6, 0.6, z_range[0]], [W - 0.6, D - 0.6, z_range[1]])
+        return q, s.center + rng.normal(0, 0.15, 3) * [1, 1, 0.5]
+
+    def on_a_sheet(x) -> bool:
+        """Whether wall point ``x`` lies on a sheet or within 0.7 m of one."""
+        for s in sheets:
+            r = x - s.center
+            if abs(r @ s.normal) < 0.3 and abs(r @ s.u) < s.half[0] + 0.7:
+                return True
+        return False
+
+    def pick_free():
+        """A random pose looking at a textured wall point (free moves avoid the sheets)."""
         q = rng.uniform(lo, hi)
-        along = rng.uniform(0.5, W - 0.5)
-        return q, [
-            np.array([along, 0, 1.4]),
-            np.array([along, D, 1.4]),
-            np.array([0, along, 1.4]),
-            np.array([W, along, 1.4]),
-        ][rng.integers(4)]
+        for _ in range(50):
+            along = rng.uniform(0.5, W - 0.5)
+            x = [
+                np.array([along, 0, 1.4]),
+                np.array([along, D, 1.4]),
+                np.array([0, along, 1.4]),
+                np.array([W, along, 1.4]),
+            ][rng.integers(4)]
+            if not on_a_sheet(x):
+                break
+        return q, x
 
     def heading(q, target, yaw):
         d = np.asarray(target)[:2] - q[:2]
         return yaw + (np.arctan2(d[1], d[0]) - yaw + np.pi) % (2 * np.pi) - np.pi  # shortest
 
-    p, target = pick()
+    p, target = pick_free()
     yaw = heading(p, target, 0.0)
     t = rng.uniform(0.3, 1.0)  # initial hover
     times, pos, yaws = [0.0, t], [p, p], [yaw, yaw]
+    on_sheet, n_passes, last_was_sheet = 0.0, 0, False
     while t < duration_s:
-        q, target = pick()
+        # never two sheet passes in a row: each blank stretch ends in a textured view
+        sheet_pass = bool(sheets) and on_sheet < sheet_share * t and not last_was_sheet
+        last_was_sheet = sheet_pass
+        q, target = pick_sheet(n_passes) if sheet_pass else pick_free()
         new_yaw = heading(q, target, yaw)
-        move = np.linalg.norm(q - p) / speed + abs(new_yaw - yaw) / yaw_rate
-        t += max(move, 1.0)
+        move = max(np.linalg.norm(q - p) / speed + abs(new_yaw - yaw) / yaw_rate, 1.0)
+        t += move
         times.append(t), pos.append(q), yaws.append(new_yaw)
-        hover = rng.uniform(0.0, 1.5)
+        hover = rng.uniform(*sheet_hover) if sheet_pass else rng.uniform(0.0, 1.5)
         if hover > 0.2:
             t += hover
             times.append(t), pos.append(q), yaws.append(new_yaw)
+        if sheet_pass:
+            # the hover and the second half of the approach face the sheet
+            on_sheet += hover + 0.5 * move
+            n_passes += 1
         p, yaw = q, new_yaw
     return np.array(times), np.array(pos), np.array(yaws)
+
+
+def camera_in_body(cam_pitch_deg: float = 8.0) -> np.ndarray:
+    """R_bc (3, 3): the camera axes (OpenCV: x right, y down, z forward, pitched down by
+    ``cam_pitch_deg``) in body coordinates (x forward, y left, z up). Body-frame IMU
+    vectors v_b become camera-frame vectors R_bc^T v_b."""
+    c, sn = np.cos(np.deg2rad(cam_pitch_deg)), np.sin(np.deg2rad(cam_pitch_deg))
+    z_c = np.array([c, 0, -sn])
+    x_c = np.array([0, -1.0, 0])
+    return np.stack([x_c, np.cross(z_c, x_c), z_c], axis=1)
 
 
 def sample_flight(times, pos, yaws, t: np.ndarray, cam_pitch_deg: float = 8.0) -> Flight:
@@ -117,11 +164,7 @@ def sample_flight(times, pos, yaws, t: np.ndarray, cam_pitch_deg: float = 8.0) -
     b2 /= np.linalg.norm(b2, axis=1, keepdims=True)
     b1 = np.cross(b2, b3)
     R_wb = np.stack([b1, b2, b3], axis=2)
-    c, sn = np.cos(np.deg2rad(cam_pitch_deg)), np.sin(np.deg2rad(cam_pitch_deg))
-    # Camera axes in body coordinates: z forward and pitched down, x right (-y_b), y down.
-    z_c = np.array([c, 0, -sn])
-    x_c = np.array([0, -1.0, 0])
-    R_bc = np.stack([x_c, np.cross(z_c, x_c), z_c], axis=1)
+    R_bc = camera_in_body(cam_pitch_deg)
     T_wc = np.tile(np.eye(4), (len(t), 1, 1))
     T_wc[:, :3, :3] = R_wb @ R_bc
     T_wc[:, :3, 3] = p

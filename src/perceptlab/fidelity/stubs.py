@@ -19,7 +19,7 @@ STUB_CONFIG = dict(
     height=96,
     fps=5.0,
     imu_per_frame=8,
-    p_sheet=0.6,
+    sheet_share=0.3,
     rgb_noise=0.5,
     depth_noise=0.3,
 )

@@ -19,7 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from perceptlab.fidelity.flights import imu_measurements, plan_waypoints, sample_flight
+from perceptlab.fidelity.flights import (
+    camera_in_body,
+    imu_measurements,
+    plan_waypoints,
+    sample_flight,
+)
 from perceptlab.fidelity.formats import (
     Intrinsics,
     write_depth,
@@ -36,6 +41,7 @@ from perceptlab.sim import PinholeCamera, render, sensors
 from perceptlab.sim import textures as tx
 from perceptlab.sim.scenes import CLUTTER, SHEET, WALL, clutter_boxes, room, wall_panel
 
+CAM_PITCH_DEG = 8.0  # the camera looks this far below the body's x axis
 BLANK_CLASSES = (SHEET,)  # class ids counted as blank (featureless) in view
 
 
@@ -44,8 +50,9 @@ class TwinConfig:
     """Everything that decides the twin's files; a cached twin is reused only if equal.
 
     width/height px, hfov_deg, fps Hz (camera), imu_per_frame (IMU and VICON samples per
-    image), duration_s per flight, n_sheets white sheets (3.2 x 2.8 m, floor to near the
-    ceiling), p_sheet: probability that a move ends facing a sheet, rgb_noise grey
+    image), duration_s per flight, n_sheets white sheets (2.2 x 2.6 m, floor to near the
+    ceiling), sheet_share: share of each flight's time spent on sheet passes (a quota
+    per flight, see :func:`~perceptlab.fidelity.flights.plan_waypoints`), rgb_noise grey
     levels, exposure_s (motion blur), max_depth_m.
     """
 
@@ -59,13 +66,13 @@ class TwinConfig:
     imu_per_frame: int = 4
     n_sheets: int = 3
     n_clutter: int = 8
-    p_sheet: float = 0.4
+    sheet_share: float = 0.2
     rgb_noise: float = 1.0
     exposure_s: float = 0.008
     max_depth_m: float = 6.0
     depth_noise: float = 1.0  # scale of the axial noise model (1 = Kinect-like)
     vicon_noise_m: float = 0.0005
-    version: int = 3  # bump when the generator changes, so cached twins regenerate
+    version: int = 4  # bump when the generator changes, so cached twins regenerate
 
 
 def tango_room(seed: int, n_sheets: int = 3, n_clutter: int = 8, size=(6.0, 6.0, 3.0)):
@@ -102,7 +109,7 @@ def tango_room(seed: int, n_sheets: int = 3, n_clutter: int = 8, size=(6.0, 6.0,
             walls[w],
             rng.uniform(-1.0, 1.0),
             -0.1,
-            (3.2, 2.8),
+            (2.2, 2.6),
             tx.white_sheet(),
             SHEET,
             200 + j,
@@ -151,13 +158,13 @@ def simulate_flight(cfg: TwinConfig, index: int, progress: bool = False) -> Rend
     prims, sheets = tango_room(cfg.seed, cfg.n_sheets, cfg.n_clutter)
     cam = camera_of(cfg)
     times, pos, yaws = plan_waypoints(
-        rng, (6.0, 6.0, 3.0), sheets, cfg.duration_s, p_sheet=cfg.p_sheet
+        rng, (6.0, 6.0, 3.0), sheets, cfg.duration_s, sheet_share=cfg.sheet_share
     )
     n = int(round(cfg.duration_s * cfg.fps))
     rate = cfg.fps * cfg.imu_per_frame
     t0 = 1000.0 + 100.0 * index  # seconds; distinct per flight like separate recordings
     t_fine = np.arange(n * cfg.imu_per_frame) / rate
-    fl = sample_flight(times, pos, yaws, t_fine)
+    fl = sample_flight(times, pos, yaws, t_fine, cam_pitch_deg=CAM_PITCH_DEG)
     imu = imu_measurements(fl, rng)
     gt_T = fl.T_wc.copy()
     gt_T[:, :3, 3] += rng.normal(0, cfg.vicon_noise_m, (len(t_fine), 3))
@@ -184,12 +191,7 @@ def simulate_flight(cfg: TwinConfig, index: int, progress: bool = False) -> Rend
         rgbs.append(rgb), depths.append(d)
         blank.append(float(np.isin(f.class_id, BLANK_CLASSES).mean()))
     frame_t = t0 + t_fine[:: cfg.imu_per_frame]
-    vo = RGBDOdometry(cam.K, seed=cfg.seed)
-    import cv2
-
-    est, infos = vo.run(
-        (t, cv2.cvtColor(c, cv2.COLOR_RGB2GRAY), d) for t, c, d in zip(frame_t, rgbs, depths)
-    )
+    est, infos = track_flight(cam.K, frame_t, rgbs, depths, t0 + t_fine, imu, cfg)
     est_T = np.tile(np.eye(4), (len(est), 1, 1))
     est_T[:, :3, 3] = est.xyz
     from perceptlab.geometry import quat_to_rotmat
@@ -207,6 +209,30 @@ def simulate_flight(cfg: TwinConfig, index: int, progress: bool = False) -> Rend
         est_T,
         np.array([i.tracked for i in infos]),
     )
+
+
+def imu_in_camera(imu: np.ndarray, cam_pitch_deg: float = CAM_PITCH_DEG) -> np.ndarray:
+    """The twin's body-frame IMU rows (M, 9) expressed in the camera frame (M, 9): the
+    Tango's IMU-camera calibration, known to the black box."""
+    R_cb = camera_in_body(cam_pitch_deg).T
+    return np.hstack([imu[:, 0:3] @ R_cb.T, imu[:, 3:6] @ R_cb.T, imu[:, 6:9] @ R_cb.T])
+
+
+def track_flight(K, frame_t, rgbs, depths, imu_t, imu, cfg: TwinConfig, **vo_settings):
+    """Run the black box (:class:`RGBDOdometry` with the visual-inertial fallback, and any
+    other ``vo_settings``) over a rendered flight: frame times (N,) s, RGB and depth lists,
+    IMU times (M,) s and body-frame rows (M, 9). Frame i gets the IMU samples from frame
+    i-1's time to its own. Returns (Trajectory, [TrackInfo])."""
+    import cv2
+
+    cam_imu = np.hstack([np.asarray(imu_t)[:, None], imu_in_camera(imu)])
+    k = np.searchsorted(imu_t, frame_t - 1e-9)  # the IMU sample at each frame time
+    vo = RGBDOdometry(K, **{"seed": cfg.seed, "fallback": "imu", **vo_settings})
+    frames = (
+        (t, cv2.cvtColor(c, cv2.COLOR_RGB2GRAY), d, cam_imu[k[i - 1] if i else 0 : k[i] + 1])
+        for i, (t, c, d) in enumerate(zip(frame_t, rgbs, depths))
+    )
+    return vo.run(frames)
 
 
 def write_flight(out: Path, fl: RenderedFlight, cfg: TwinConfig) -> Path:

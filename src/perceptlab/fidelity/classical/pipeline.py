@@ -33,15 +33,20 @@ class FlightData:
 
 
 def prepare_flight(
-    seq: Sequence, run_odometry: bool | None = None, max_dt: float = 0.02, progress: bool = False
+    seq: Sequence,
+    run_odometry: bool | None = None,
+    max_dt: float = 0.02,
+    progress: bool = False,
+    rpe_window_s: float = 1.0,
 ) -> FlightData:
-    """Estimate (stored ``estimate.txt``, or our odometry when absent or asked for), labels,
-    and the blank share of each labelled frame."""
+    """Estimate (stored ``estimate.txt``, or our odometry when absent or asked for), both
+    labels (``rpe_window_s``: the RPE label's window, s), and the blank share of each
+    labelled frame."""
     if seq.groundtruth is None:
         raise FileNotFoundError(f"{seq.root}: no groundtruth.txt, cannot label the sequence")
     ran = run_odometry if run_odometry is not None else seq.estimate is None
     est = run_on_sequence(seq, progress=progress)[0] if ran else seq.estimate
-    lab = error_rate_labels(est, seq.groundtruth, max_dt=max_dt)
+    lab = error_rate_labels(est, seq.groundtruth, max_dt=max_dt, rpe_window_s=rpe_window_s)
     i_lab, i_frame = associate(lab.t, seq.frame_t, 1e-3)
     if len(i_lab) != len(lab):
         raise ValueError(
@@ -136,3 +141,39 @@ def binned_by_blank(rate, blank, edges=(0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0001)):
             (lo, min(hi, 1.0), float(rate[m].mean()) if m.any() else float("nan"), int(m.sum()))
         )
     return out
+
+
+def blank_stretches(blank, blank_min: float = 0.5) -> list[tuple[int, int]]:
+    """[(first, last + 1)] row ranges where the blank share is at least ``blank_min``."""
+    on = np.r_[0, (np.asarray(blank, float) >= blank_min).astype(int), 0]
+    d = np.diff(on)
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def flight_summary(fd: FlightData, blank_min: float = 0.5, textured_max: float = 0.3) -> dict:
+    """One row per flight: images, share of mostly blank frames (blank share >=
+    ``blank_min``), share tracked visually (the twin's ``blank.txt``; None elsewhere),
+    longest blank stretch (s), ATE RMSE (m) after the whole-sequence alignment, and the
+    mean of each label on blank and on textured views (m/s)."""
+    lab, blank = fd.labels, fd.blank
+    mask = read_blank(fd.seq.root)
+    tracked = None
+    if mask is not None:
+        i, j = associate(lab.t, mask[0], 1e-3)
+        tracked = float(np.mean(mask[2][j])) if len(j) else None
+    dt = float(np.median(np.diff(lab.t))) if len(lab) > 1 else float("nan")
+    longest = max((b - a for a, b in blank_stretches(blank, blank_min)), default=0) * dt
+    rpe = blank_view_ratio(lab.rpe_rate, blank, blank_min, textured_max)
+    ate = blank_view_ratio(lab.rate, blank, blank_min, textured_max)
+    return {
+        "flight": fd.name,
+        "images": len(lab),
+        "blank_share": float(np.mean(blank >= blank_min)),
+        "tracked_share": tracked,
+        "longest_blank_s": float(longest),
+        "ate_rmse_m": lab.ate_rmse,
+        "rpe_blank": rpe["blank_mean"],
+        "rpe_textured": rpe["textured_mean"],
+        "rpe_ratio": rpe["ratio"],
+        "ate_rate_ratio": ate["ratio"],
+    }

@@ -90,3 +90,24 @@ def figure7_bars(val_rmse: dict):
     ax.tick_params(axis="x", rotation=25)
     fig.tight_layout()
     return fig
+
+
+def error_timeline(flights, blank_min: float = 0.5):
+    """Per flight: the aligned error norm (m) and the RPE drift rate (m/s) over time, with
+    the mostly blank stretches (blank share >= ``blank_min``) shaded."""
+    from perceptlab.fidelity.classical.pipeline import blank_stretches
+
+    fig, axes = plt.subplots(len(flights), 1, figsize=(9, 2.2 * len(flights)), squeeze=False)
+    for ax, fd in zip(axes[:, 0], flights):
+        t = fd.labels.t - fd.labels.t[0]
+        for a, b in blank_stretches(fd.blank, blank_min):
+            ax.axvspan(t[a], t[min(b, len(t) - 1)], color="0.85", lw=0)
+        ax.plot(t, fd.labels.error_norm, color="tab:blue", label="|error| after alignment (m)")
+        ax2 = ax.twinx()
+        ax2.plot(t, fd.labels.rpe_rate, color="tab:red", lw=0.8, label="RPE drift rate (m/s)")
+        ax.set_ylabel("|e| (m)", color="tab:blue")
+        ax2.set_ylabel("RPE rate (m/s)", color="tab:red")
+        ax.set_title(f"{fd.name}: grey = mostly blank view", fontsize=9)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    return fig

@@ -23,8 +23,11 @@ from perceptlab.fidelity.formats import associate, load_sequence, read_blank
 from perceptlab.fidelity.labels import error_rate_labels
 from perceptlab.fidelity.odometry import run_on_sequence
 from perceptlab.fidelity.twin import flight_dirs
+from perceptlab.notebook import check_choice
 
-__all__ = ["DeepDataset", "imu_per_image", "load_deep_dataset", "split_by_sequence"]
+__all__ = ["DeepDataset", "LABELS", "imu_per_image", "load_deep_dataset", "split_by_sequence"]
+
+LABELS = ("rpe", "ate_rate")  # alignment-free drift rate; the paper's d|e|/dt
 
 
 @dataclass
@@ -32,7 +35,10 @@ class DeepDataset:
     """All labelled images of all sequences, concatenated in time order per sequence.
 
     seq (N,) int sequence index; names list of sequence folder names; t (N,) s;
-    rate (N,) m/s error-rate label (section 2.2); rate_mean_axes (N,) m/s (the SVR's label);
+    rate (N,) m/s the label every model learns (``label``: "rpe", the alignment-free drift
+    rate, or "ate_rate", the paper's d|e|/dt after a whole-sequence alignment, section
+    2.2); rate_rpe and rate_ate (N,) m/s both labels; rate_mean_axes (N,) m/s (the paper's
+    SVR label, per-axis mean of the ate_rate kind);
     imu (N, F) per-image IMU (F = 9 on the twin); imu_columns; inputs dict of (N, 2, h, w)
     arrays (``flow_downsample``, ``flow_crop``, ``image_downsample``, ``image_crop``) and
     ``flow_norm`` (N,); frame (N,) index of the image inside its sequence; rgb_files list;
@@ -50,6 +56,16 @@ class DeepDataset:
     frame: np.ndarray
     rgb_files: list[Path]
     blank: np.ndarray | None = None
+    label: str = "rpe"
+    rate_rpe: np.ndarray | None = None
+    rate_ate: np.ndarray | None = None
+
+    def with_label(self, label: str) -> DeepDataset:
+        """The same rows with ``rate`` set to the other label ("rpe" or "ate_rate")."""
+        from dataclasses import replace
+
+        check_choice("label", label, LABELS)
+        return replace(self, rate=self.rate_rpe if label == "rpe" else self.rate_ate, label=label)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -113,6 +129,8 @@ def load_deep_dataset(
     max_dt: float = 0.02,
     progress: bool = False,
     processes: int = 1,
+    label: str = "rpe",
+    rpe_window_s: float = 1.0,
 ) -> DeepDataset:
     """One row per labelled image of every sequence under ``data_dir`` (see module doc).
 
@@ -120,8 +138,10 @@ def load_deep_dataset(
     is missing are computed ``processes`` at a time. An image is labelled
     when its timestamp associates (within ``max_dt`` s) with an estimate pose that itself
     associates with the ground truth. Sequences without an IMU stream get zeros (and a
-    single column) so the recurrent models still run on image inputs.
+    single column) so the recurrent models still run on image inputs. ``label`` picks
+    ``rate`` (see :class:`DeepDataset`); ``rpe_window_s`` is the RPE label's window.
     """
+    check_choice("label", label, LABELS)
     roots = flight_dirs(data_dir)
     if not roots:
         raise FileNotFoundError(f"no sequence (folder with rgb.txt) under {data_dir}")
@@ -138,7 +158,7 @@ def load_deep_dataset(
     for s, (root, sq, inp) in enumerate(zip(roots, seqs, flows)):
         # a real TUM sequence has no estimate: run the notebook 01 odometry on it
         est = sq.estimate if sq.estimate is not None else run_on_sequence(sq)[0]
-        lab = error_rate_labels(est, sq.groundtruth, max_dt=max_dt)
+        lab = error_rate_labels(est, sq.groundtruth, max_dt=max_dt, rpe_window_s=rpe_window_s)
         fi, li = associate(sq.frame_t, lab.t, max_dt)
         if len(fi) < 2:
             raise ValueError(f"{root}: fewer than 2 images have labels")
@@ -157,6 +177,7 @@ def load_deep_dataset(
                 blank=blank[fi],
                 t=sq.frame_t[fi],
                 rate=lab.rate[li],
+                rate_rpe=lab.rpe_rate[li],
                 rate_mean_axes=lab.rate_mean_axes[li],
                 imu=imu[fi],
                 frame=fi,
@@ -169,14 +190,14 @@ def load_deep_dataset(
         raise ValueError(f"sequences under {data_dir} have different IMU columns")
     cat = {
         k: np.concatenate([p[k] for p in parts])
-        for k in ("seq", "t", "rate", "rate_mean_axes", "imu", "frame", "blank")
+        for k in ("seq", "t", "rate", "rate_rpe", "rate_mean_axes", "imu", "frame", "blank")
     }
     inputs = {k: np.concatenate([p["inputs"][k] for p in parts]) for k in parts[0]["inputs"]}
     return DeepDataset(
         cat["seq"],
         [r.name for r in roots],
         cat["t"],
-        cat["rate"],
+        cat["rate_rpe"] if label == "rpe" else cat["rate"],
         cat["rate_mean_axes"],
         cat["imu"].astype(np.float32),
         parts[0]["cols"],
@@ -184,6 +205,9 @@ def load_deep_dataset(
         cat["frame"],
         [f for p in parts for f in p["rgb"]],
         cat["blank"],
+        label,
+        cat["rate_rpe"],
+        cat["rate"],
     )
 
 
