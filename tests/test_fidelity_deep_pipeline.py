@@ -12,7 +12,6 @@ from perceptlab.fidelity.deep.evaluation import (
     classifier_scores,
     cumulative,
     first_window,
-    markdown_table,
     regression_scores,
 )
 from perceptlab.fidelity.deep.experiment import classifier_inputs, run_key, run_squeezenet
@@ -148,8 +147,6 @@ def test_windows_and_cumulative_error():
     b = burst_window(t, y, 10.0)
     assert 195 in b and t[b].max() < 20 and len(b) == 100
     np.testing.assert_allclose(cumulative([0, 1, 2], [1.0, 1.0, 3.0]), [0, 1, 3])
-    md = markdown_table([{"a": 1.23456, "b": None}])
-    assert "1.235" in md and "–" in md
 
 
 def test_classifier_inputs_options_and_bad_choice(stub_ds):
@@ -172,12 +169,14 @@ def test_run_squeezenet_same_seed_same_metrics_and_resume(stub_ds, tmp_path):
         stub_ds, sp, n_bins=4, config=cfg(), progress=False, checkpoint_root=tmp_path
     )
     b = run_squeezenet(stub_ds, sp, n_bins=4, config=cfg(), progress=False)
-    assert a.scores == b.scores and a.resumed_from is None
+    np.testing.assert_equal(a.scores, b.scores)  # NaN (a constant prediction) equals NaN
+    assert a.resumed_from is None and a.fast["precision"] in ("bf16", "fp32")
     # a finished run found in the checkpoint folder is resumed, not retrained
     again = run_squeezenet(
         stub_ds, sp, n_bins=4, config=cfg(), progress=False, checkpoint_root=tmp_path
     )
-    assert again.resumed_from == 1 and again.scores == a.scores
+    assert again.resumed_from == 1
+    np.testing.assert_equal(again.scores, a.scores)
     m = run_squeezenet(stub_ds, sp, n_bins=4, config=cfg(), progress=False, batching="manoeuvre")
     assert m.scores["val"]["chance_accuracy"] == 0.25
     with pytest.raises(ValueError, match="'n_bins'"):

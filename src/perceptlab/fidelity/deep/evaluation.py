@@ -240,21 +240,3 @@ def plot_label_classes(y_train, bins: EqualFrequencyBins):
     b2.set_ylabel("representative rate (m/s)")
     fig.tight_layout()
     return fig
-
-
-def markdown_table(rows: list[dict], index: str | None = None) -> str:
-    """A Markdown table of ``rows`` (dicts sharing keys); floats to 4 significant digits,
-    None / NaN as a dash. ``index`` names a first column holding the row keys when
-    ``rows`` is a dict of dicts."""
-    if isinstance(rows, dict):
-        rows = [{index or "": k, **v} for k, v in rows.items()]
-    cols = list(dict.fromkeys(k for r in rows for k in r))
-
-    def fmt(v):
-        if v is None or (isinstance(v, float) and not np.isfinite(v)):
-            return "–"
-        return f"{v:.4g}" if isinstance(v, float | np.floating) else str(v)
-
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(fmt(r.get(c)) for c in cols) + " |" for r in rows]
-    return "\n".join(lines)

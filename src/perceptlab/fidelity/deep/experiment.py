@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from perceptlab import accel
 from perceptlab.fidelity.deep.batches import manoeuvre_labels
 from perceptlab.fidelity.deep.classes import EqualFrequencyBins
 from perceptlab.fidelity.deep.dataset import DeepDataset
@@ -26,6 +27,7 @@ from perceptlab.fidelity.deep.flow import REDUCTIONS, SOURCES, InputNormalizer
 from perceptlab.fidelity.deep.squeezenet import (
     OdometryErrorSqueezeNet,
     TrainConfig,
+    fast_path_for,
     predict_logits,
     train_classifier,
 )
@@ -64,7 +66,8 @@ def classifier_inputs(
 class SqueezeNetResult:
     """model (trained), bins, history, logits {split: (M, K)}, scores {split: dict},
     nominal_accuracy (validation accuracy of always predicting the most common training
-    class), manoeuvre counts when manoeuvre batching was used."""
+    class), resumed_from (the iteration a resumed run started at), fast (the fast path's
+    description and its output parity with fp32)."""
 
     model: OdometryErrorSqueezeNet
     bins: EqualFrequencyBins
@@ -73,6 +76,7 @@ class SqueezeNetResult:
     scores: dict
     nominal_accuracy: float
     resumed_from: int | None = None
+    fast: dict | None = None  # the fast path that ran (FastPath.describe() + parity)
 
 
 def run_squeezenet(
@@ -90,12 +94,17 @@ def run_squeezenet(
     seed: int = 0,
     device: str = "cpu",
     progress: bool = True,
+    precision: str = "auto",
 ) -> SqueezeNetResult:
     """Train and score the SqueezeNet classifier (section 3.4); see the module docstring.
 
     ``checkpoint_root``: checkpoints go to ``checkpoint_root/squeezenet_<settings hash>``,
     so an interrupted run with the same settings resumes and any other run starts afresh.
+    ``precision``: "auto" trains on the fast path of :mod:`perceptlab.accel` (bf16 autocast
+    and channels_last where the CPU has AMX / AVX-512 BF16) when its outputs match fp32
+    within 5 % on a training batch, else in fp32; "fp32" forces fp32.
     """
+    check_choice("precision", precision, ("auto", "fp32"))
     config = config or TrainConfig()
     check_choice("batching", batching, BATCHING)
     bins = EqualFrequencyBins(n_bins).fit(ds.rate[splits["train"]])
@@ -122,11 +131,18 @@ def run_squeezenet(
             batching=batching,
             seed=seed,
             n_train=len(splits["train"]),
+            label=ds.label,
+            precision=precision,
         )
         ckpt = Path(checkpoint_root) / f"squeezenet_{key}"
     torch.manual_seed(seed)  # the initial weights, too, follow the seed
     model = OdometryErrorSqueezeNet(n_bins=n_bins, in_channels=2, dropout=dropout)
     config = replace(config, is_flow=source == "flow")  # mirrored flows change sign
+    if precision == "auto":
+        fast, parity = fast_path_for(model, x["train"][:64], device)
+    else:
+        fast, parity = accel.resolve("fp32", device=device, model=model), 0.0
+    fast.prepare(model)
     res = train_classifier(
         model,
         x["train"],
@@ -139,9 +155,14 @@ def run_squeezenet(
         seed=seed,
         device=device,
         progress=progress,
+        fast=fast,
     )
-    logits = {s: predict_logits(res.model, x[s], device) for s in splits}
+    logits = {s: predict_logits(res.model, x[s], device, fast=fast) for s in splits}
     scores = {s: classifier_scores(bins, logits[s], ds.rate[idx]) for s, idx in splits.items()}
     common = int(np.bincount(c["train"], minlength=n_bins).argmax())
     nominal = float(np.mean(c["val"] == common))
-    return SqueezeNetResult(res.model, bins, res.history, logits, scores, nominal, res.resumed_from)
+    res.model.to(memory_format=torch.contiguous_format)  # plain layout for later users
+    described = {**fast.describe(), "parity": parity}
+    return SqueezeNetResult(
+        res.model, bins, res.history, logits, scores, nominal, res.resumed_from, described
+    )

@@ -21,10 +21,18 @@ import torch
 import torchvision
 from torch import nn
 
+from perceptlab import accel
+from perceptlab.accel import FP32, FastPath
 from perceptlab.fidelity.deep.batches import TensorBatches, augment_flow
 from perceptlab.train import FitResult, fit
 
-__all__ = ["OdometryErrorSqueezeNet", "TrainConfig", "train_classifier", "predict_logits"]
+__all__ = [
+    "OdometryErrorSqueezeNet",
+    "TrainConfig",
+    "train_classifier",
+    "predict_logits",
+    "fast_path_for",
+]
 
 
 class OdometryErrorSqueezeNet(nn.Module):
@@ -99,18 +107,38 @@ class TrainConfig:
 
 
 @torch.no_grad()
-def predict_logits(model: nn.Module, x, device="cpu", batch_size: int = 512) -> np.ndarray:
-    """Logits (N, K) float32 of inputs ``x`` (N, C, h, w), in eval mode, batched."""
+def predict_logits(
+    model: nn.Module, x, device="cpu", batch_size: int = 512, fast: FastPath | None = None
+) -> np.ndarray:
+    """Logits (N, K) float32 of inputs ``x`` (N, C, h, w), in eval mode, batched, on the
+    fast path ``fast`` when given (the model then already in its layout)."""
+    fast = fast or FP32
     was = model.training
     model.eval()
     x = torch.as_tensor(x, dtype=torch.float32)
-    out = [model(x[i : i + batch_size].to(device)).cpu() for i in range(0, len(x), batch_size)]
+    out = []
+    for i in range(0, len(x), batch_size):
+        with fast.autocast():
+            out.append(model(fast.inputs(x[i : i + batch_size].to(device))).float().cpu())
     model.train(was)
     return torch.cat(out).numpy()
 
 
-def _accuracy(model, x, c, device) -> float:
-    return float((predict_logits(model, x, device).argmax(1) == np.asarray(c)).mean())
+def fast_path_for(model: nn.Module, x, device="cpu", tolerance: float = 0.05):
+    """The fast path of :func:`perceptlab.accel.resolve` for ``model`` if its outputs on
+    the sample ``x`` (B, C, h, w) stay within ``tolerance`` (relative L2) of fp32, else
+    fp32. Returns (FastPath, parity)."""
+    fast = accel.resolve("auto", device=device, model=model)
+    if fast.precision == "fp32":
+        return fast, 0.0
+    parity = accel.output_parity(model, torch.as_tensor(x, dtype=torch.float32).to(device), fast)
+    if not parity <= tolerance:
+        return accel.resolve("fp32", device=device, model=model), parity
+    return fast, parity
+
+
+def _accuracy(model, x, c, device, fast=None) -> float:
+    return float((predict_logits(model, x, device, fast=fast).argmax(1) == np.asarray(c)).mean())
 
 
 def train_classifier(
@@ -127,6 +155,7 @@ def train_classifier(
     seed: int = 0,
     device: str = "cpu",
     progress: bool = True,
+    fast: FastPath | None = None,
 ) -> FitResult:
     """Train ``model`` on classes ``c_train`` (N,) of inputs ``x_train`` (N, C, h, w).
 
@@ -137,7 +166,9 @@ def train_classifier(
     eval mode), ``val_accuracy``, ``val_loss`` and ``lr``. ``groups`` (N,) manoeuvre labels
     switch on manoeuvre-aware batches. The returned model holds the last iterate (the
     paper reports the end of training, and choosing by validation would leak it).
+    ``fast``: the :mod:`perceptlab.accel` fast path for training and evaluation.
     """
+    fast = fast or FP32
     xt = torch.as_tensor(np.asarray(x_train), dtype=torch.float32)
     ct = torch.as_tensor(np.asarray(c_train), dtype=torch.long)
     xv = torch.as_tensor(np.asarray(x_val), dtype=torch.float32)
@@ -155,14 +186,14 @@ def train_classifier(
         x, c = batch
         if config.augment:
             x = augment_flow(x, flow=config.is_flow)
-        logits = m(x.to(dev))
+        logits = m(fast.inputs(x.to(dev))).float()
         c = c.to(dev)
         return ce(logits, c), {"batch_accuracy": float((logits.argmax(1) == c).float().mean())}
 
     def evaluate(m, _val, dev):
-        logits = torch.from_numpy(predict_logits(m, xv, dev))
+        logits = torch.from_numpy(predict_logits(m, xv, dev, fast=fast))
         return {
-            "train_accuracy": _accuracy(m, x_sub, c_sub, dev),
+            "train_accuracy": _accuracy(m, x_sub, c_sub, dev, fast),
             "val_accuracy": float((logits.argmax(1) == cv).float().mean()),
             "val_loss": float(ce(logits, cv)),
         }
@@ -184,6 +215,7 @@ def train_classifier(
         device=device,
         progress=progress,
         desc="SqueezeNet",
+        fast=fast,
     )
     for h in res.history:
         h["iteration"] = (int(h["epoch"]) + 1) * config.eval_every
