@@ -91,3 +91,15 @@ def test_scores_known_values():
     s = score_predictions(y, np.zeros(4))  # a constant prediction has no correlation
     assert s["rmse_rel"] == pytest.approx(1.0) and np.isnan(s["pearson"])
     assert np.isnan(s["correlation_eq4"])
+
+
+def test_blank_stretches_and_blank_view_ratio():
+    from perceptlab.fidelity.classical.pipeline import blank_stretches, blank_view_ratio
+
+    blank = np.array([0.0, 0.6, 0.9, 0.2, 0.5, 0.5, 0.1, 1.0])
+    assert blank_stretches(blank, 0.5) == [(1, 3), (4, 6), (7, 8)]
+    assert blank_stretches(np.zeros(4)) == []
+    rate = np.array([0.1, 0.5, -0.7, 0.1, 0.3, 0.3, 0.1, 0.4])
+    r = blank_view_ratio(rate, blank, 0.5, 0.3)
+    assert r["n_blank"] == 5 and r["n_textured"] == 3
+    assert np.isclose(r["ratio"], np.mean([0.5, 0.7, 0.3, 0.3, 0.4]) / 0.1)

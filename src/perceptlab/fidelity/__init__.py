@@ -1,27 +1,30 @@
 """Paper 003, "Teach me to Tango: Fidelity Estimation of Visual Odometry Systems for Robust
-Navigation": the simulated Tango twin, its visual odometry, error-rate labels, and the
-classical features and regressors of the baseline (notebook 01).
+Navigation": the simulated Tango twin, its visual-inertial black box, the error-rate labels,
+and the two notebooks' models.
 
-Public names:
+Layout (the shared data part here; notebook 01 in :mod:`.classical`, notebook 02 in
+:mod:`.deep`):
 
-- twin (:mod:`.twin`, :mod:`.flights`): ``TwinConfig``, ``tango_room``, ``simulate_flight``,
-  ``write_flight``, ``generate_twin``, ``ensure_twin``, ``flight_dirs``, ``full_config``,
-  ``plan_waypoints``,
-  ``sample_flight``, ``imu_measurements``, ``Flight``.
-- TUM RGB-D layout (:mod:`.tum`): ``Trajectory``, ``read_trajectory``, ``write_trajectory``,
-  ``read_file_list``, ``write_file_list``, ``ImuData``, ``read_imu``, ``write_imu``,
-  ``Intrinsics``, ``read_intrinsics``, ``write_intrinsics``, ``Sequence``, ``load_sequence``,
-  ``associate``, ``read_blank``, ``TumFormatError``.
-- labels (:mod:`.labels`, section 2.2): ``error_rate_labels``, ``labels_from_files``,
-  ``ErrorRateLabels``, ``finite_difference``.
-- odometry (:mod:`.odometry`): ``RGBDOdometry``, ``TrackInfo``, ``run_on_sequence``.
-- stubs (:mod:`.stubs`): ``write_stubs``, ``stub_config``.
-- baseline (imported from their modules): :mod:`.features` (``image_features``,
-  ``lbp_histogram``, ``brisk_keypoints``, ``harris_corners``, ``blank_fraction_from_image``),
-  :mod:`.regressors` (``REGRESSORS``, ``make_regressor``, ``compare_regressors``,
-  ``score_predictions``, ``contiguous_splits``), :mod:`.pipeline` (``prepare_flight``,
-  ``flight_features``, ``blank_view_ratio``), :mod:`.feature_memo` (the per-image feature
-  memo notebook 02 shares), :mod:`.plots`, :mod:`.bench`.
+- :mod:`.formats`: the TUM RGB-D layout on disk (``Trajectory``, ``read_trajectory``,
+  ``write_trajectory``, ``read_file_list``, ``ImuData``, ``read_imu``, ``Intrinsics``,
+  ``Sequence``, ``load_sequence``, ``associate``, ``read_blank``, ``TumFormatError``).
+- :mod:`.twin` and :mod:`.flights`: the generator (``TwinConfig``, ``tango_room``,
+  ``simulate_flight``, ``write_flight``, ``generate_twin``, ``ensure_twin``,
+  ``flight_dirs``, ``full_config``; ``plan_waypoints`` with its sheet-pass quota,
+  ``sample_flight``, ``imu_measurements``, ``Flight``).
+- :mod:`.odometry`: the black box (``RGBDOdometry`` with the visual-inertial "imu"
+  fallback, ``TrackInfo``, ``run_on_sequence``).
+- :mod:`.labels`: section 2.2's d|e|/dt after a whole-sequence alignment and the
+  alignment-free RPE drift rate (``error_rate_labels``, ``rpe_rate``,
+  ``labels_from_files``, ``ErrorRateLabels``, ``finite_difference``).
+- :mod:`.features`, :mod:`.feature_memo`: the classical LBP / BRISK / Harris features and
+  their per-image memo, shared by both notebooks.
+- :mod:`.paper`: the paper's printed numbers and the claim functions both notebooks call.
+- :mod:`.stubs` (``write_stubs``, ``stub_config``), :mod:`.bench`.
+- :mod:`.classical` (notebook 01): ``params``, ``pipeline``, ``regressors``, ``plots``,
+  ``report``. :mod:`.deep` (notebook 02): ``params``, ``dataset``, ``flow``, ``classes``,
+  ``squeezenet``, ``experiment``, ``batches``, ``recurrent``, ``baselines``,
+  ``svr_baseline``, ``evaluation``, ``report``, ``bench``.
 """
 
 from perceptlab.fidelity.flights import Flight, imu_measurements, plan_waypoints, sample_flight
@@ -48,6 +51,7 @@ from perceptlab.fidelity.labels import (
     error_rate_labels,
     finite_difference,
     labels_from_files,
+    rpe_rate,
 )
 from perceptlab.fidelity.odometry import RGBDOdometry, TrackInfo, run_on_sequence
 from perceptlab.fidelity.stubs import stub_config, write_stubs
@@ -71,6 +75,7 @@ __all__ = [
     "error_rate_labels",
     "finite_difference",
     "labels_from_files",
+    "rpe_rate",
     "RGBDOdometry",
     "TrackInfo",
     "run_on_sequence",

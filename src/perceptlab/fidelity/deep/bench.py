@@ -4,7 +4,9 @@
   MATLAB's defaults, on a smooth random texture moved by a sub-pixel shift;
 * SqueezeNet (2-channel, 16 logits) training samples/s on 64x48 inputs on the CPU, one
   Adam step per batch, at batch 128 (the full profile's) and 1024 (the paper's; skipped in
-  quick mode), with torch's current thread count, and batch 128 on one thread.
+  quick mode), with torch's current thread count, and batch 128 on one thread; and batch
+  128 on the fast path of :mod:`perceptlab.accel` (bf16 autocast + channels_last where the
+  CPU supports it), as notebook 02 trains.
 
 Medians over repeats, after a warm-up.
 """
@@ -17,6 +19,7 @@ import cv2
 import numpy as np
 import torch
 
+from perceptlab import accel
 from perceptlab.fidelity.deep.flow import farneback_flow
 from perceptlab.fidelity.deep.squeezenet import OdometryErrorSqueezeNet
 
@@ -69,6 +72,21 @@ def run(quick: bool = False) -> dict:
             finally:
                 torch.set_num_threads(n)
             out["squeezenet_train_samples_per_s_batch128_1thread"] = bs / sec
+    fast = accel.resolve("auto", device="cpu", model=model)
+    fast.prepare(model)
+    x, y = fast.inputs(torch.randn(128, 2, 48, 64)), torch.randint(0, 16, (128,))
+
+    def fast_step():
+        opt.zero_grad(set_to_none=True)
+        with fast.autocast():
+            logits = model(x)
+        torch.nn.functional.cross_entropy(logits.float(), y).backward()
+        opt.step()
+
+    out["squeezenet_train_samples_per_s_batch128_fast"] = 128 / _median_seconds(
+        fast_step, 2 if quick else 5
+    )
+    out["squeezenet_fast_path"] = fast.precision
     return out
 
 
