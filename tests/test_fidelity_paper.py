@@ -41,11 +41,10 @@ def test_overfitting_and_weak_baseline_and_svm_best():
     assert o["reproduced"] is True and abs(o["margin"] - 0.32) < 1e-12
     assert P.claim_cnn_overfits(0.20, 0.18)["reproduced"] is False
     w = P.claim_baseline_weak({"val": 1.4, "test": 6.3}, {"val": 0.0, "test": 0.03})
-    assert w["reproduced"] is True and abs(w["margin"] - 0.4) < 1e-12
-    assert (
-        P.claim_baseline_weak({"val": 0.9, "test": 1.2}, {"val": 0.3, "test": 0.2})["reproduced"]
-        is False
-    )
+    assert w["reproduced"] is True and abs(w["margin"] - 0.17) < 1e-12
+    strong = P.claim_baseline_weak({"val": 0.9, "test": 1.2}, {"val": 0.3, "test": 0.1})
+    assert strong["reproduced"] is False and abs(strong["margin"] + 0.1) < 1e-12
+    assert P.claim_baseline_weak({"val": 1.0}, {"val": 0.0})["reproduced"] is None
     s = P.claim_svm_best({"svm_gaussian": 0.10, "svm_linear": 0.12, "tree": 0.13})
     assert s["reproduced"] is True and abs(s["margin"] - 0.03) < 1e-12
     assert P.claim_svm_best({"svm_gaussian": 0.14, "tree": 0.13})["reproduced"] is False

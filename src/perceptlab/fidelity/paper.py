@@ -146,27 +146,32 @@ def claim_blank_views_drift(
 
 
 def claim_baseline_weak(
-    rmse_rel: dict, pearson: dict, spread: float = 0.0, testable: bool = True, name="SVR"
+    rmse_rel: dict,
+    pearson: dict,
+    spread: float = 0.0,
+    testable: bool = True,
+    name: str = "SVR",
+    weak_r: float = 0.2,
 ) -> dict:
     """Sections 3.2 and 4: the classical baseline predicts the error rate poorly.
 
-    ``rmse_rel``, ``pearson`` {"val": x, "test": x}. Weak means relative RMSE (Eq. 3) above
-    1 (worse than always answering "no error growth") on both splits. Margin: the smaller
-    of the two relative RMSEs minus 1.
+    ``rmse_rel``, ``pearson`` {"val": x, "test": x}. Poor means that on both splits its
+    Pearson r stays below ``weak_r`` (it explains under 4 % of the label's variance; the
+    paper's SVR: 0.0279, with a relative RMSE of 6.356). Margin: ``weak_r`` minus the
+    larger of the two r; the relative RMSEs are evidence beside it.
     """
-    claim = f"the {name} baseline predicts the error rate poorly (relative RMSE > 1)"
-    vals = [rmse_rel.get(s) for s in ("val", "test")]
+    claim = f"the {name} baseline predicts the error rate poorly (Pearson r < {weak_r})"
+    vals = [pearson.get(s) for s in ("val", "test")]
     evidence = ", ".join(
-        f"{s}: relative RMSE {rmse_rel.get(s, float('nan')):.3f}, "
-        f"Pearson {pearson.get(s, float('nan')):.3f}"
+        f"{s}: Pearson {pearson.get(s, float('nan')):.3f}, "
+        f"relative RMSE {rmse_rel.get(s, float('nan')):.3f}"
         for s in ("val", "test")
     )
     if not all(_finite(v) for v in vals):
         return verdict(claim, None, float("nan"), spread, evidence)
-    margin = min(vals) - 1.0
-    return verdict(
-        claim, bool(margin > 0), margin, spread, evidence, None if testable else "stub data"
-    )
+    margin = weak_r - max(vals)
+    why = None if testable else "stub data"
+    return verdict(claim, bool(margin > 0), margin, spread, evidence, why)
 
 
 def claim_cnn_beats_baselines(

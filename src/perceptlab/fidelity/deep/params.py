@@ -79,7 +79,7 @@ NOTEBOOK_02 = Params(
     ),
     Param(
         "variant_iterations",
-        {"tiny": 8, "full": 400},
+        {"tiny": 8, "full": 500},
         kind="int",
         lo=1,
         hi=10**6,

@@ -73,7 +73,7 @@ class OdometryErrorSqueezeNet(nn.Module):
 class TrainConfig:
     """Training knobs; defaults are the paper's (section 3.4) except ``iterations``.
 
-    iterations      optimizer steps (paper: 30,000)
+    iterations      optimizer steps (paper: 30,000), rounded up to a multiple of eval_every
     eval_every      iterations per :func:`fit` "epoch" (one history entry, one checkpoint)
     batch_size      paper: 1024
     lr, lr_decay, decay_every   Adam 0.0002 x 0.98 every 300 iterations
