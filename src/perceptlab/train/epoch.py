@@ -1,0 +1,103 @@
+"""One epoch of :func:`perceptlab.train.fit`: the optimizer steps over the epoch's batches
+and the evaluation after them."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+
+import numpy as np
+import torch
+
+from perceptlab.accel import FastPath
+
+
+def default_step(
+    model: torch.nn.Module,
+    batch,
+    *,
+    loss_fn: Callable,
+    optimizer: torch.optim.Optimizer,
+    device: torch.device,
+    fast: FastPath,
+    scaler: torch.amp.GradScaler | None,
+    grad_clip: float | None,
+    where: str,
+) -> tuple[float, dict]:
+    """zero_grad, ``loss_fn`` under the fast path's autocast (loss back in fp32),
+    backward (scaled for fp16), optional clipping of the global L2 norm, step.
+
+    Returns (loss value, logs). A non-finite loss raises FloatingPointError naming
+    ``where`` (epoch and batch).
+    """
+    optimizer.zero_grad(set_to_none=True)
+    with fast.autocast():
+        out = loss_fn(model, batch, device)
+    loss, logs = (out, {}) if isinstance(out, torch.Tensor) else out
+    loss = loss.float()
+    if not torch.isfinite(loss.detach()).all():
+        raise FloatingPointError(f"non-finite loss {loss.item()} at {where}")
+    if scaler is not None:
+        scaler.scale(loss).backward()
+        scaler.unscale_(optimizer)
+    else:
+        loss.backward()
+    if grad_clip is not None:
+        torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    if scaler is not None:
+        scaler.step(optimizer)
+        scaler.update()
+    else:
+        optimizer.step()
+    return float(loss.detach()), logs
+
+
+def train_epoch(
+    batches: Iterable,
+    step: Callable,
+    *,
+    total: int | None,
+    on_batch: Callable[[], None] | None = None,
+    progress: bool = True,
+    desc: str = "epoch",
+) -> dict[str, float]:
+    """Run ``step(batch, index) -> (loss, logs)`` over ``batches``.
+
+    ``on_batch`` runs after every step (a per-batch scheduler). Returns ``train_loss``
+    (mean of the step losses) and the mean of every logged key, plus ``_batches`` (the
+    number of steps, for averaging across processes). No batch at all raises ValueError.
+    """
+    from tqdm.auto import tqdm
+
+    losses: list[float] = []
+    sums: dict[str, float] = {}
+    counts: dict[str, int] = {}
+    for i, batch in enumerate(
+        tqdm(batches, total=total, leave=False, disable=not progress, desc=desc)
+    ):
+        loss_val, logs = step(batch, i)
+        losses.append(loss_val)
+        for k, v in logs.items():
+            sums[k] = sums.get(k, 0.0) + float(v)
+            counts[k] = counts.get(k, 0) + 1
+        if on_batch is not None:
+            on_batch()
+    if not losses:
+        raise ValueError("train_loader yielded no batches")
+    entry = {"train_loss": float(np.mean(losses))}
+    entry.update({k: sums[k] / counts[k] for k in sums})
+    return entry
+
+
+def evaluate_epoch(
+    model: torch.nn.Module, evaluate: Callable, val_loader, device, used: Iterable[str]
+) -> dict[str, float]:
+    """``evaluate(model, val_loader, device)`` in eval mode under no_grad; keys that
+    clash with the training logs in ``used`` raise ValueError."""
+    model.eval()
+    with torch.no_grad():
+        metrics = evaluate(model, val_loader, device)
+    model.train()
+    clash = set(metrics) & set(used)
+    if clash:
+        raise ValueError(f"evaluate returned keys already used by training logs: {clash}")
+    return {k: float(v) for k, v in metrics.items()}
