@@ -15,10 +15,19 @@ the loader. Randomness drawn from private ``np.random.Generator`` objects inside
 dataset is not visible to the loop and is not restored. With ``extendable=False`` the
 checkpoint of a *finished* run drops the optimizer and scheduler states (it resumes to
 itself; training it for more epochs needs a fresh ``checkpoint_dir``).
+
+Under ``torchrun`` the same call trains with PyTorch DistributedDataParallel (see the
+``distributed`` argument and :mod:`perceptlab.distributed`); without it nothing changes.
+
+The package: ``checkpoint`` (resume from and write the checkpoint folder), ``epoch``
+(the optimizer steps of one epoch and the evaluation), ``rng`` (RNG state, the cycler of
+``steps_per_epoch``), ``selection`` (the ``select`` rule).
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import copy
 import functools
 import time
@@ -28,17 +37,42 @@ from pathlib import Path
 
 import torch
 
+from perceptlab import distributed as ddp
 from perceptlab.accel import FastPath
 from perceptlab.seeding import seed_everything
 from perceptlab.train import checkpoint
 from perceptlab.train.checkpoint import Progress, cpu_state
 from perceptlab.train.checkpoint import load as _load  # noqa: F401  (used by person.export)
 from perceptlab.train.checkpoint import load_model_state as _load_model_state  # noqa: F401
-from perceptlab.train.epoch import default_step, evaluate_epoch, train_epoch
+from perceptlab.train.epoch import (
+    AutocastForward,
+    default_step,
+    evaluate_epoch,
+    move_batch,
+    train_epoch,
+)
 from perceptlab.train.rng import Cycler, rng_state, set_rng_state
 from perceptlab.train.selection import check_select, select_index
 
-__all__ = ["FitResult", "fit"]
+__all__ = ["FitResult", "defaults", "fit"]
+
+_DEFAULT_FAST: contextvars.ContextVar[FastPath | None] = contextvars.ContextVar(
+    "perceptlab_fit_fast", default=None
+)
+
+
+@contextlib.contextmanager
+def defaults(*, fast: FastPath | None = None):
+    """The fast path of every :func:`fit` call inside the block that passes none.
+
+    For library code that calls fit without exposing ``fast`` (a command-line tool runs
+    a paper package's training function under it); an explicit ``fast=`` still wins.
+    """
+    token = _DEFAULT_FAST.set(fast)
+    try:
+        yield
+    finally:
+        _DEFAULT_FAST.reset(token)
 
 
 @dataclass
@@ -87,6 +121,7 @@ def fit(
     grad_clip: float | None = None,
     desc: str = "train",
     fast: FastPath | None = None,
+    distributed: bool | None = None,
 ) -> FitResult:
     """Train ``model`` for ``epochs`` epochs and return a :class:`FitResult`.
 
@@ -126,95 +161,135 @@ def fit(
         ``seed_everything(seed)`` is called first, so the same seed gives the same
         history.
     fast
-        A :class:`perceptlab.accel.FastPath` (default: eager fp32). The model is put in
-        its memory layout, the default step's ``loss_fn`` runs under its autocast (the
-        loss is cast back to fp32 before backward; fp16 uses a gradient scaler). A
-        ``step_fn`` or ``evaluate`` that wants the low precision enters
-        ``fast.autocast()`` itself. ``fast.compile`` is refused (it renames the
-        checkpoint keys).
+        A :class:`perceptlab.accel.FastPath` (default: the one of an enclosing
+        :func:`defaults` block, else eager fp32), for fit's device type. The model is put
+        in its memory layout; the default step's ``loss_fn`` runs under its autocast (the
+        loss is cast back to fp32 before backward; fp16 uses a gradient scaler); a
+        ``step_fn`` gets a model whose forward runs under the autocast and returns fp32
+        outputs (fp16 is refused there: the scaler would be the step function's). On
+        CUDA every batch is copied through pinned memory with ``non_blocking``.
+        ``evaluate`` runs in fp32 unless it enters ``fast.autocast()`` itself.
+        ``fast.compile`` is refused (it renames the checkpoint keys).
+    distributed
+        None (default): under ``torchrun`` with ``WORLD_SIZE`` > 1, train with
+        DistributedDataParallel over all processes (:mod:`perceptlab.distributed`);
+        otherwise, and with False, this one process alone. Under DDP ``train_loader`` is
+        sharded by rank (each optimizer step sees the same global batch as one
+        process would), batch norm becomes SyncBatchNorm during training, the logged
+        means are averaged over the processes, ``evaluate`` runs on rank 0 only (with
+        the plain model) and its metrics are sent to all, and only rank 0 writes the
+        checkpoint files, which carry every process's RNG state: after any process is
+        killed, the same command resumes from ``last.pt`` (with the same number of
+        processes) to the same result. The step function gets the DDP wrapper (it
+        forwards unknown attributes to the model) and must run one backward pass per
+        forward (gradient-surgery methods that back-propagate each task alone do not).
     """
 
     _check_arguments(epochs, scheduler_interval, loss_fn, step_fn, optimizer, steps_per_epoch)
     check_select(select)
+    device = torch.device(device)
+    ctx = ddp.init(device) if distributed is not False else ddp.Context()
+    if distributed is True and not ctx.active:
+        raise ValueError("distributed=True needs torchrun with WORLD_SIZE > 1")
 
     seed_everything(seed)
-    device = torch.device(device)
+    if ctx.active and ctx.rank > 0:  # own dropout masks per process; data order is shared
+        torch.manual_seed(seed + ddp.RANK_SEED_STRIDE * ctx.rank)
+    device = ddp.rank_device(device, ctx)
     model.to(device)
-    fast = fast or FastPath(device_type=device.type)
-    if fast.compile:
-        raise ValueError("fit does not compile models (checkpoint keys would change)")
+    fast = fast or _DEFAULT_FAST.get() or FastPath(device_type=device.type)
+    _check_fast(fast, device, step_fn)
     fast.prepare(model)
     scaler = torch.amp.GradScaler(device.type) if fast.needs_grad_scaler else None
     ckpt_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
     keep_all = callable(select)
-    cycler = Cycler(train_loader) if steps_per_epoch is not None else None
+    loader = ddp.shard(train_loader, ctx, seed) if ctx.active else train_loader
+    cycler = Cycler(loader) if steps_per_epoch is not None else None
     plateau = isinstance(scheduler, torch.optim.lr_scheduler.ReduceLROnPlateau)
     run_config = {"seed": seed, "steps_per_epoch": steps_per_epoch}
+    if ctx.active:  # the per-process RNG states of the checkpoint are for this many
+        run_config["world_size"] = ctx.world_size
 
     prog = Progress()
     if ckpt_dir is not None and resume:
         prog = checkpoint.resume(ckpt_dir, model=model, optimizer=optimizer,
                                  scheduler=scheduler, epochs=epochs, run_config=run_config,
-                                 keep_all=keep_all)  # fmt: skip
+                                 keep_all=keep_all, rank=ctx.rank)  # fmt: skip
+    swaps = ddp.sync_batchnorm(model, device) if ctx.active else []
+    try:
+        net = ddp.wrap(model, device) if ctx.active else model
         if prog.resumed_from is not None:
             if cycler is not None:
                 cycler.restore(prog.cycler, prog.rng)
             else:
-                set_rng_state(prog.rng, train_loader)
+                set_rng_state(prog.rng, loader)
+        # the step function's model: DDP's wrapper; for a step_fn under a low precision,
+        # one whose forward runs under autocast
+        step_net = (
+            AutocastForward(net, fast)
+            if step_fn is not None and fast.dtype != torch.float32
+            else net
+        )
+        on_gpu = device.type == "cuda"
 
-    def step(batch, i, *, epoch):
-        if step_fn is not None:
-            logs = dict(step_fn(model, batch, optimizer, device, epoch) or {})
-            return float(logs.pop("loss", float("nan"))), logs
-        return default_step(model, batch, loss_fn=loss_fn, optimizer=optimizer, device=device,
-                            fast=fast, scaler=scaler, grad_clip=grad_clip,
-                            where=f"epoch {epoch}, batch {i}")  # fmt: skip
+        def step(batch, i, *, epoch):
+            if on_gpu:  # pinned host memory, copy overlapping the previous step
+                batch = move_batch(batch, device, pin=True)
+            if step_fn is not None:
+                logs = dict(step_fn(step_net, batch, optimizer, device, epoch) or {})
+                return float(logs.pop("loss", float("nan"))), logs
+            return default_step(step_net, batch, loss_fn=loss_fn, optimizer=optimizer,
+                                device=device, fast=fast, scaler=scaler, grad_clip=grad_clip,
+                                where=f"epoch {epoch}, batch {i}")  # fmt: skip
 
-    per_batch = scheduler is not None and scheduler_interval == "batch" and not plateau
-    from tqdm.auto import tqdm
+        per_batch = scheduler is not None and scheduler_interval == "batch" and not plateau
+        show = progress and ctx.is_main
+        from tqdm.auto import tqdm
 
-    start = prog.next_epoch
-    epoch_bar = tqdm(
-        range(start, epochs), desc=desc, disable=not progress, initial=start, total=epochs
-    )
-    for epoch in epoch_bar:
-        t0 = time.perf_counter()
-        lr = float(optimizer.param_groups[0]["lr"]) if optimizer is not None else float("nan")
-        model.train()
-        if cycler is not None:
-            batches: Iterable = (cycler.next() for _ in range(steps_per_epoch))
-            total = steps_per_epoch
-        else:
-            batches = train_loader
-            total = len(train_loader) if hasattr(train_loader, "__len__") else None
-        entry: dict[str, float] = {"epoch": epoch}
-        entry.update(train_epoch(batches, functools.partial(step, epoch=epoch), total=total,
-                                 on_batch=scheduler.step if per_batch else None,
-                                 progress=progress, desc=f"epoch {epoch}"))  # fmt: skip
-        if evaluate is not None:
-            entry.update(evaluate_epoch(model, evaluate, val_loader, device, entry))
-        entry["lr"] = lr
-        if scheduler is not None and (scheduler_interval == "epoch" or plateau):
-            if plateau:
-                key = select[0] if isinstance(select, tuple | list) else "train_loss"
-                scheduler.step(entry[key])
+        start = prog.next_epoch
+        epoch_bar = tqdm(range(start, epochs), desc=desc, disable=not show, initial=start,
+                         total=epochs)  # fmt: skip
+        for epoch in epoch_bar:
+            t0 = time.perf_counter()
+            lr = float(optimizer.param_groups[0]["lr"]) if optimizer is not None else float("nan")
+            net.train()
+            if cycler is not None:
+                batches: Iterable = (cycler.next() for _ in range(steps_per_epoch))
+                total = steps_per_epoch
             else:
-                scheduler.step()
-        entry["seconds"] = time.perf_counter() - t0
-        _record_epoch(prog, entry, model, select, keep_all, ckpt_dir)
+                batches = loader
+                total = len(loader) if hasattr(loader, "__len__") else None
+            logs = train_epoch(batches, functools.partial(step, epoch=epoch), total=total,
+                               on_batch=scheduler.step if per_batch else None,
+                               progress=show, desc=f"epoch {epoch}")  # fmt: skip
+            if ctx.active:
+                logs = ddp.mean_across(logs)
+            entry: dict[str, float] = {"epoch": epoch, **logs}
+            if evaluate is not None and ctx.is_main:  # the plain model: no collectives
+                entry.update(evaluate_epoch(model, evaluate, val_loader, device, entry))
+            entry["lr"] = lr
+            entry["seconds"] = time.perf_counter() - t0
+            if ctx.active:  # one history everywhere, so every process selects alike
+                entry = ddp.broadcast(entry)
+            if scheduler is not None and (scheduler_interval == "epoch" or plateau):
+                if plateau:
+                    key = select[0] if isinstance(select, tuple | list) else "train_loss"
+                    scheduler.step(entry[key])
+                else:
+                    scheduler.step()
+            _record_epoch(prog, entry, model, select, keep_all, ckpt_dir if ctx.is_main else None)
 
-        if ckpt_dir is not None:
-            prog.rng = rng_state(train_loader)
-            prog.cycler = cycler.state() if cycler is not None else None
-            # a finished, non-extendable run is only ever read back
-            checkpoint.write(ckpt_dir, prog, epoch=epoch,
-                             finished=not extendable and epoch == epochs - 1, model=model,
-                             optimizer=optimizer, scheduler=scheduler, run_config=run_config,
-                             keep_all=keep_all)  # fmt: skip
-        shown = {k: v for k, v in entry.items() if k not in ("epoch", "seconds")}
-        epoch_bar.set_postfix({k: f"{v:.4g}" for k, v in list(shown.items())[:4]})
-
-    epoch_bar.close()
+            if ckpt_dir is not None:
+                _write_checkpoint(ckpt_dir, prog, ctx, epoch=epoch,
+                                  finished=not extendable and epoch == epochs - 1, model=model,
+                                  optimizer=optimizer, scheduler=scheduler,
+                                  run_config=run_config, keep_all=keep_all, loader=loader,
+                                  cycler=cycler)  # fmt: skip
+            shown = {k: v for k, v in entry.items() if k not in ("epoch", "seconds")}
+            epoch_bar.set_postfix({k: f"{v:.4g}" for k, v in list(shown.items())[:4]})
+        epoch_bar.close()
+    finally:
+        ddp.unsync_batchnorm(swaps)
     if prog.best_state is None:  # unreachable: epochs >= 1 and the loop or checkpoint set it
         raise AssertionError("no epoch was trained")
     model.load_state_dict(prog.best_state)
@@ -226,6 +301,32 @@ def fit(
         resumed_from=prog.resumed_from,
         checkpoint_dir=ckpt_dir,
     )
+
+
+def _write_checkpoint(ckpt_dir, prog, ctx, *, loader, cycler, **kw) -> None:
+    """Rank 0 writes the checkpoint, with every process's RNG state and loader position;
+    the others wait until it is on disk."""
+    mine = {"rng": rng_state(loader), "cycler": cycler.state() if cycler is not None else None}
+    ranks = ddp.gather(mine) if ctx.active else None
+    prog.rng, prog.cycler = mine["rng"], mine["cycler"]
+    if ctx.is_main:
+        checkpoint.write(ckpt_dir, prog, ranks=ranks, **kw)
+    if ctx.active:
+        ddp.barrier()
+
+
+def _check_fast(fast: FastPath, device: torch.device, step_fn) -> None:
+    if fast.compile:
+        raise ValueError("fit does not compile models (checkpoint keys would change)")
+    if fast.device_type != device.type:
+        raise ValueError(
+            f"fast path is for device type {fast.device_type!r}, fit runs on {device.type!r}"
+        )
+    if step_fn is not None and fast.needs_grad_scaler:
+        raise ValueError(
+            "fp16 with a step_fn: the step function owns backward and would need the "
+            "gradient scaler; use bf16 (same exponent range as fp32) or fp32"
+        )
 
 
 def _check_arguments(epochs, scheduler_interval, loss_fn, step_fn, optimizer, steps_per_epoch):

@@ -101,3 +101,56 @@ def evaluate_epoch(
     if clash:
         raise ValueError(f"evaluate returned keys already used by training logs: {clash}")
     return {k: float(v) for k, v in metrics.items()}
+
+
+def move_batch(batch, device: torch.device, *, pin: bool):
+    """``batch`` (tensors in dicts, tuples, lists) on ``device``.
+
+    With ``pin`` each tensor is first copied to page-locked host memory, so the copy to
+    the GPU runs asynchronously (``non_blocking``) and overlaps the work before it.
+    Other leaves pass unchanged.
+    """
+    if isinstance(batch, torch.Tensor):
+        if pin and batch.device.type == "cpu":
+            return batch.pin_memory().to(device, non_blocking=True)
+        return batch.to(device, non_blocking=pin)
+    if isinstance(batch, dict):
+        return {k: move_batch(v, device, pin=pin) for k, v in batch.items()}
+    if isinstance(batch, tuple | list):
+        return type(batch)(move_batch(v, device, pin=pin) for v in batch)
+    return batch
+
+
+def _to_float32(out):
+    if isinstance(out, torch.Tensor):
+        return out.float() if out.is_floating_point() else out
+    if isinstance(out, dict):
+        return {k: _to_float32(v) for k, v in out.items()}
+    if isinstance(out, tuple | list):
+        return type(out)(_to_float32(v) for v in out)
+    return out
+
+
+class AutocastForward(torch.nn.Module):
+    """``module`` whose forward runs under ``fast.autocast()`` and returns fp32 outputs.
+
+    What a ``step_fn`` gets as its model under a low precision: the forward pass in
+    bf16 (or fp16), the loss and the backward outside autocast, as PyTorch advises.
+    Attributes the wrapper does not have are the module's (``shared_parameters()``).
+    """
+
+    def __init__(self, module: torch.nn.Module, fast: FastPath):
+        super().__init__()
+        self.module = module
+        self.fast = fast
+
+    def forward(self, *args, **kwargs):
+        with self.fast.autocast():
+            out = self.module(*args, **kwargs)
+        return _to_float32(out)
+
+    def __getattr__(self, name: str):
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            return getattr(self.module, name)
