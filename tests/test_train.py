@@ -271,3 +271,80 @@ def test_bad_arguments_and_nonfinite_loss():
     with pytest.raises(FloatingPointError, match="epoch 0, batch 0"):
         fit(model, train, loss_fn=lambda m, b, d: m(b[0]).sum() * float("nan"), optimizer=opt,
             epochs=1, progress=False)  # fmt: skip
+
+
+# --------------------------------------------------------------------------- fast path, GPU path
+
+
+def test_step_fn_under_bf16_gets_an_autocast_forward_with_fp32_outputs():
+    from perceptlab.accel import FastPath
+    from perceptlab.train import defaults
+
+    model, opt, _, train, _ = setup()
+    inner, outer = [], []
+    model[0].register_forward_hook(lambda m, i, o: inner.append(o.dtype))
+
+    def step_fn(m, batch, optimizer, device, epoch):
+        optimizer.zero_grad()
+        out = m(batch[0])
+        outer.append(out.dtype)
+        loss = nn.functional.cross_entropy(out, batch[1])
+        loss.backward()
+        optimizer.step()
+        return {"loss": float(loss.detach())}
+
+    fast = FastPath("bf16", reason="test")
+    with defaults(fast=fast):  # what a command-line tool does for a library's fit call
+        res = fit(model, train, loss_fn=None, step_fn=step_fn, optimizer=opt, epochs=1,
+                  progress=False)  # fmt: skip
+    assert set(inner) == {torch.bfloat16} and set(outer) == {torch.float32}
+    assert model[0].weight.dtype == torch.float32 and np.isfinite(res.history[0]["train_loss"])
+    # outside the block: eager fp32 again
+    inner.clear()
+    fit(model, train, loss_fn=None, step_fn=step_fn, optimizer=opt, epochs=1, progress=False)
+    assert set(inner) == {torch.float32}
+
+
+def test_fast_path_for_another_device_type_is_refused():
+    from perceptlab.accel import FastPath
+
+    model, opt, _, train, _ = setup()
+    with pytest.raises(ValueError, match="device type 'cuda'"):
+        fit(model, train, loss_fn=xent, optimizer=opt, epochs=1, progress=False,
+            fast=FastPath("fp16", device_type="cuda", reason="test"))  # fmt: skip
+
+
+def test_move_batch_keeps_the_structure():
+    from perceptlab.train.epoch import move_batch
+
+    batch = {"x": torch.ones(2, 3), "pair": (torch.zeros(2), [torch.arange(2)]), "name": "a"}
+    out = move_batch(batch, torch.device("cpu"), pin=False)
+    assert out["name"] == "a" and isinstance(out["pair"], tuple)
+    assert isinstance(out["pair"][1], list) and torch.equal(out["pair"][1][0], torch.arange(2))
+
+
+def test_without_torchrun_fit_runs_alone(monkeypatch):
+    import perceptlab.distributed as ddp
+
+    monkeypatch.delenv("WORLD_SIZE", raising=False)
+    assert ddp.init("cpu") == ddp.Context() and not ddp.context().active
+    assert ddp.backend_for("cuda:0") == "nccl" and ddp.backend_for("cpu") == "gloo"
+    assert ddp.rank_device(torch.device("cuda"), ddp.Context()) == torch.device("cuda")
+    model, opt, _, train, _ = setup()
+    with pytest.raises(ValueError, match="distributed=True needs torchrun"):
+        fit(model, train, loss_fn=xent, optimizer=opt, epochs=1, distributed=True)
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.delenv("MASTER_ADDR", raising=False)
+    with pytest.raises(ValueError, match="RANK is not set: start the processes with torchrun"):
+        ddp.init("cpu")
+
+
+def test_slice_batch_is_strided_and_needs_enough_samples():
+    from perceptlab.distributed import slice_batch
+
+    batch = {"x": torch.arange(6.0)[:, None], "y": torch.arange(6), "scalar": torch.tensor(1.0)}
+    part = slice_batch(batch, 1, 2)
+    assert part["y"].tolist() == [1, 3, 5] and part["x"].shape == (3, 1)
+    assert part["scalar"] == 1.0
+    with pytest.raises(ValueError, match="cannot be split over 8 processes"):
+        slice_batch(batch, 0, 8)
