@@ -28,6 +28,7 @@ MODULES = (
     "warehouse.bench",
     "pedestrians.bench",
     "profiling_bench",
+    "distributed_bench",
 )
 
 
