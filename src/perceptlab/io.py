@@ -1,7 +1,11 @@
-"""Atomic output: write to a temporary name in the same folder, then rename.
+"""Atomic output, and the one error type for bad input data.
 
-A crash or a bad input half-way through never leaves a truncated results file, and a
-file that was already there stays intact until its replacement is complete.
+Atomic output: write to a temporary name in the same folder, then rename. A crash or a bad
+input half-way through never leaves a truncated results file, and a file that was already
+there stays intact until its replacement is complete.
+
+:class:`DataError` is what every reader raises for a file it cannot accept: the message
+starts with ``path:line:`` (or ``path:`` where no line applies) so an editor can jump to it.
 """
 
 from __future__ import annotations
@@ -16,6 +20,52 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+
+class DataError(ValueError):
+    """A malformed or inconsistent input file (or parameter), located as ``path:line: message``.
+
+    ``path`` is the offending file (None when the input is not a file, e.g. a parameter),
+    ``line`` its 1-based line number (None when no line applies: a binary file, a JSON key,
+    a missing file), ``key`` an optional field or parameter name that the message is about.
+    ``str(err)`` is ``"path:line: message"``, ``"path: message"`` without a line, and the key,
+    when given, leads the message: ``"camera.json: fx: must be > 0, got -1"``.
+
+    A subclass of ValueError, so callers that caught ValueError keep working.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike | None,
+        line: int | None = None,
+        message: str = "",
+        *,
+        key: str | None = None,
+    ):
+        self.path = Path(path) if path is not None else None
+        self.line = int(line) if line is not None else None
+        self.key = key
+        self.message = str(message)
+        super().__init__(self._text())
+
+    def _text(self) -> str:
+        where = "" if self.path is None else str(self.path)
+        if self.line is not None:
+            where = f"{where}:{self.line}" if where else f"line {self.line}"
+        msg = f"{self.key}: {self.message}" if self.key else self.message
+        return f"{where}: {msg}" if where else msg
+
+    def __str__(self) -> str:
+        return self._text()
+
+    def __reduce__(self):
+        # Keyword-only ``key`` is not carried by BaseException's default pickling; worker
+        # processes (DataLoader, multiprocessing) must hand the error back intact.
+        return (_rebuild_data_error, (type(self), self.path, self.line, self.message, self.key))
+
+
+def _rebuild_data_error(cls, path, line, message, key):
+    return cls(path, line, message, key=key)
 
 
 @contextmanager
