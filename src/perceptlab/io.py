@@ -10,10 +10,16 @@ starts with ``path:line:`` (or ``path:`` where no line applies) so an editor can
 
 from __future__ import annotations
 
+import glob
 import json
 import math
 import os
+import pickle
+import re
 import tempfile
+import threading
+import time
+import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -68,23 +74,146 @@ def _rebuild_data_error(cls, path, line, message, key):
     return cls(path, line, message, key=key)
 
 
+def ensure_dir(path: str | os.PathLike, what: str = "folder") -> Path:
+    """Create the folder ``path`` (and its parents); a file in the way is a clear error.
+
+    ``what`` names the folder in the message, e.g. ``"parameter 'output_dir'"``.
+    """
+    path = Path(path)
+    for p in (path, *path.parents):
+        if p.exists() or p.is_symlink():
+            if not p.is_dir():
+                where = "" if p == path else f" (its parent {p} is a file)"
+                raise NotADirectoryError(
+                    f"{what} {path}: exists and is not a folder{where}; "
+                    "remove it or choose another path"
+                )
+            break
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+_UMASK_LOCK = threading.Lock()
+
+
+def _umask() -> int:
+    """The process umask (read without changing it for longer than a moment)."""
+    with _UMASK_LOCK:
+        mask = os.umask(0o022)
+        os.umask(mask)
+    return mask
+
+
+# A temporary file of ``atomic_path`` is ``.<stem>.<pid>.<8 random>.tmp<suffix>``; the pid
+# lets the next write of the same path tell a crashed writer's leftover from a live one.
+# Older leftovers (``.<stem>.<8 random>.tmp<suffix>``, no pid) are judged by age.
+_STALE_AGE_S = 3600.0
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale_temporaries(path: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files that crashed writers of ``path`` left beside it.
+
+    A leftover is stale when the process that made it no longer runs (or, for one without
+    a process id, when it is over an hour old). Returns the files removed.
+    """
+    path = Path(path)
+    stem, suffix = re.escape(path.stem), re.escape(f".tmp{path.suffix}")
+    pat = re.compile(rf"^\.{stem}\.(?:(\d+)\.)?[a-z0-9_]{{8}}{suffix}$")
+    removed = []
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return removed
+    now = time.time()
+    for e in entries:
+        m = pat.match(e.name)
+        if not m:
+            continue
+        try:
+            if m.group(1) is not None:
+                stale = not _pid_alive(int(m.group(1)))
+            else:
+                stale = now - e.stat(follow_symlinks=False).st_mtime > _STALE_AGE_S
+            if stale:
+                os.unlink(e.path)
+                removed.append(Path(e.path))
+        except OSError:
+            pass
+    return removed
+
+
+BUILD_MARK = ".build-"
+
+
+def _inside_build(path: Path) -> bool:
+    """True for a file inside a :func:`cached_dir` build folder: such files are synced once,
+    together, before the folder is swapped in, instead of one fsync each."""
+    return any(part.startswith(".") and BUILD_MARK in part for part in path.parent.parts)
+
+
+def _fsync_file(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some file systems cannot sync a folder; the file itself is synced
+    finally:
+        os.close(fd)
+
+
 @contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike, *, fsync: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     The temporary file keeps ``path``'s suffix so writers that infer a format from
-    the name (matplotlib, cv2.imwrite, torch.save) still work.
+    the name (matplotlib, cv2.imwrite, torch.save) still work. The result gets the mode a
+    plain ``open()`` would give it (0644 under the usual umask 022, not mkstemp's 0600),
+    is fsynced before the rename (``fsync=False`` skips that, and files inside a
+    :func:`cached_dir` build folder are synced together at its end), and leftovers of
+    crashed earlier writes of ``path`` are removed first.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    ensure_dir(path.parent)
+    clean_stale_temporaries(path)
     fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent
+        prefix=f".{path.stem}.{os.getpid()}.", suffix=f".tmp{path.suffix}", dir=path.parent
     )
     os.close(fd)
     tmp = Path(tmp)
     try:
         yield tmp
+        if tmp.exists():
+            os.chmod(tmp, 0o666 & ~_umask())
+            if fsync and not _inside_build(path):
+                _fsync_file(tmp)
+        if path.is_dir() and not path.is_symlink():
+            raise IsADirectoryError(f"{path}: is a folder; cannot write a file over it")
         os.replace(tmp, path)
+        if fsync and not _inside_build(path):
+            _fsync_dir(path.parent)
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -133,3 +262,201 @@ def save_with(path: str | os.PathLike, writer: Callable[[Path], Any]) -> Path:
     with atomic_path(path) as tmp:
         writer(tmp)
     return Path(path)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_text(path: str | os.PathLike, what: str = "") -> str:
+    """A text file as str, by one encoding policy: UTF-8, a leading BOM dropped.
+
+    Line ends are kept as they are (``str.splitlines`` reads LF, CRLF and CR alike). A missing
+    file, a binary file (NUL bytes) or text that is not UTF-8 raises :class:`DataError` naming
+    the file (and the line of the first undecodable byte), never a bare UnicodeDecodeError.
+    ``what`` says what the file should be, for the message (e.g. ``"a TUM trajectory"``).
+    """
+    path = Path(path)
+    want = f" ({what})" if what else ""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise DataError(path, None, f"file not found{want}") from None
+    except IsADirectoryError:
+        raise DataError(path, None, f"is a folder, expected a text file{want}") from None
+    except OSError as exc:
+        raise DataError(path, None, f"cannot read: {exc.strerror or exc}{want}") from None
+    if b"\0" in data[:8192]:
+        raise DataError(path, None, f"binary file, expected UTF-8 text{want}")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise DataError(
+            path, line, f"not UTF-8 text (byte 0x{data[exc.start]:02x}){want}"
+        ) from None
+    return text[1:] if text.startswith("\ufeff") else text
+
+
+def read_json(path: str | os.PathLike, what: str = "") -> Any:
+    """A JSON file, read by :func:`read_text`'s policy; invalid JSON raises :class:`DataError`
+    with the line of the fault. NaN and Infinity literals are rejected (not JSON)."""
+    path = Path(path)
+    text = read_text(path, what)
+
+    def _no_constant(name):
+        raise ValueError(f"{name} is not a JSON number")
+
+    try:
+        return json.loads(text, parse_constant=_no_constant)
+    except json.JSONDecodeError as exc:
+        raise DataError(path, exc.lineno, f"invalid JSON: {exc.msg}") from None
+    except ValueError as exc:
+        raise DataError(path, None, f"invalid JSON: {exc}") from None
+
+
+# --------------------------------------------------------------------------- caches
+
+
+class CacheWarning(UserWarning):
+    """A cache entry was unreadable or stale and is being rebuilt (one line, naming it)."""
+
+
+def discard_cache(path: str | os.PathLike, why: object) -> None:
+    """Delete the unreadable cache file or folder ``path`` and warn in one line naming it.
+
+    The caller then rebuilds it. ``why`` is the exception or a short reason.
+    """
+    import shutil
+    import warnings
+
+    path = Path(path)
+    reason = f"{type(why).__name__}: {why}" if isinstance(why, BaseException) else str(why)
+    reason = " ".join(reason.split())[:200]
+    warnings.warn(f"{path}: unreadable cache ({reason}); deleted, rebuilding", CacheWarning, 2)
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            pass
+
+
+# The errors a damaged cache file raises when read: truncated zip (npz), torch pickle,
+# bad JSON, short reads, wrong keys or shapes.
+CACHE_READ_ERRORS: tuple[type[BaseException], ...] = (
+    OSError,
+    EOFError,
+    ValueError,
+    KeyError,
+    IndexError,
+    TypeError,
+    zipfile.BadZipFile,
+    pickle.UnpicklingError,
+    RuntimeError,
+)
+
+
+def _same_key(stored: Any, key: Any) -> bool:
+    # compare as JSON sees them: tuples become lists, numpy scalars plain numbers
+    return stored == json.loads(json.dumps(to_jsonable(key)))
+
+
+@contextmanager
+def _lock(path: Path) -> Iterator[None]:
+    """An exclusive advisory lock for ``path`` (POSIX; elsewhere none)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    import hashlib
+
+    # in the temporary folder, not beside ``path``: no lock files in the user's folders
+    # (or in git's view of data_stubs/)
+    digest = hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:16]
+    lock = (
+        Path(tempfile.gettempdir())
+        / f"perceptlab-{getattr(os, 'getuid', lambda: 0)()}-{digest}.lock"
+    )
+    with open(lock, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def cached_dir(
+    path: str | os.PathLike,
+    key: Any,
+    build: Callable[[Path], Any],
+    *,
+    stamp: str = "cache_key.json",
+    check: Callable[[Path], Any] | None = None,
+) -> bool:
+    """A folder built by ``build(tmp)`` and reused while its ``key`` is unchanged.
+
+    ``path/stamp`` holds the JSON ``key`` the folder was built with. The folder is reused
+    when the stamp equals ``key`` and ``check(path)`` (if given) returns without raising and
+    not False; otherwise ``build`` writes a fresh folder into an empty temporary sibling
+    ``.<name>.build-<pid>-<random>``, the stamp is added, everything is synced, and the new
+    folder replaces the old one by rename (the old one stays intact until the new one is
+    complete). ``key=None`` always rebuilds (a folder that is regenerated on demand).
+
+    An unreadable stamp, or a failing ``check``, is a corrupt entry: one :class:`CacheWarning`
+    naming it, then a rebuild. Concurrent callers on one path are serialized by a lock file
+    in the temporary folder; leftovers of crashed builds are removed. Returns True when it built.
+    """
+    import shutil
+    import warnings
+
+    path = Path(path)
+    ensure_dir(path.parent)
+    with _lock(path):
+        old = path.with_name(f".{path.name}.old")
+        if not path.exists() and old.is_dir():
+            old.rename(path)  # a crash between the two renames of a swap: keep the old one
+        for p in path.parent.glob(f".{glob.escape(path.name)}{BUILD_MARK}*"):
+            shutil.rmtree(p, ignore_errors=True)  # the lock is ours: no live build there
+        shutil.rmtree(old, ignore_errors=True)
+        if key is not None and path.is_dir() and (path / stamp).exists():
+            try:
+                stored = json.loads(read_text(path / stamp))
+            except (DataError, ValueError) as exc:
+                warnings.warn(
+                    f"{path / stamp}: unreadable cache key ({exc}); rebuilding {path}",
+                    CacheWarning,
+                    2,
+                )
+            else:
+                if _same_key(stored, key):
+                    why = None
+                    try:
+                        ok = check(path) if check is not None else True
+                        if ok is False:
+                            why = "its contents fail the check"
+                    except Exception as exc:  # a corrupt entry, whatever the check raised
+                        why = f"{type(exc).__name__}: {exc}"
+                    if why is None:
+                        return False
+                    warnings.warn(f"{path}: corrupt cache ({why}); rebuilding", CacheWarning, 2)
+        elif path.exists() and not path.is_dir():
+            raise NotADirectoryError(f"{path}: exists and is not a folder; cannot cache there")
+        tmp = Path(
+            tempfile.mkdtemp(prefix=f".{path.name}{BUILD_MARK}{os.getpid()}-", dir=path.parent)
+        )
+        try:
+            build(tmp)
+            if key is not None:
+                write_json(tmp / stamp, key)
+            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700
+            os.sync()
+            if path.exists():
+                path.rename(old)
+            tmp.rename(path)
+            _fsync_dir(path.parent)
+            shutil.rmtree(old, ignore_errors=True)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return True
