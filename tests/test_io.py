@@ -15,6 +15,7 @@ import pytest
 from perceptlab.io import (
     CacheWarning,
     DataError,
+    MissingFileError,
     _umask,
     cached_dir,
     discard_cache,
@@ -163,7 +164,9 @@ def test_read_text_policy(tmp_path):
     p.write_bytes(b"\x89PNG\r\n\x1a\n\0\0\0")
     with pytest.raises(DataError, match=r"a.txt: binary file, expected UTF-8 text \(a list\)"):
         read_text(p, "a list")
-    with pytest.raises(DataError, match=r"missing.txt: file not found"):
+    with pytest.raises(MissingFileError, match=r"missing.txt: file not found"):
+        read_text(tmp_path / "missing.txt")
+    with pytest.raises(FileNotFoundError):
         read_text(tmp_path / "missing.txt")
     with pytest.raises(DataError, match=r"with space: is a folder"):
         read_text(p.parent)

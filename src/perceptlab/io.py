@@ -74,6 +74,11 @@ def _rebuild_data_error(cls, path, line, message, key):
     return cls(path, line, message, key=key)
 
 
+class MissingFileError(DataError, FileNotFoundError):
+    """A required input file (or folder) that is not there: a :class:`DataError` that is
+    also a FileNotFoundError, so callers that caught the latter keep working."""
+
+
 def ensure_dir(path: str | os.PathLike, what: str = "folder") -> Path:
     """Create the folder ``path`` (and its parents); a file in the way is a clear error.
 
@@ -280,7 +285,7 @@ def read_text(path: str | os.PathLike, what: str = "") -> str:
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        raise DataError(path, None, f"file not found{want}") from None
+        raise MissingFileError(path, None, f"file not found{want}") from None
     except IsADirectoryError:
         raise DataError(path, None, f"is a folder, expected a text file{want}") from None
     except OSError as exc:
