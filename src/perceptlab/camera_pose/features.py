@@ -18,7 +18,7 @@ import numpy as np
 import torch
 import torchvision
 
-from perceptlab.io import save_with
+from perceptlab.io import CACHE_READ_ERRORS, DataError, discard_cache, save_with
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -42,15 +42,34 @@ class VGG19FC7(torch.nn.Module):
         else:  # built on the meta device: no time spent on a random init that is overwritten
             with torch.device("meta"):
                 net = torchvision.models.vgg19(weights=None)
-            net.load_state_dict(
-                torch.load(weights_path, map_location="cpu", weights_only=True), assign=True
-            )
+            load_weights(net, weights_path)
         self.features, self.avgpool = net.features, net.avgpool
         self.fc7 = net.classifier[:5]
         self.eval()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.fc7(torch.flatten(self.avgpool(self.features(x)), 1))
+
+
+def load_weights(net: torch.nn.Module, weights_path) -> None:
+    """Load a checkpoint into ``net`` strictly (every key, every shape), naming the file.
+
+    Reads through :func:`perceptlab.train._load` (the reader ``train.fit`` resumes with, so a
+    truncated or foreign file names itself); a missing, unexpected or misshapen key raises
+    :class:`perceptlab.io.DataError` listing the first few.
+    """
+    from perceptlab.train import _load
+
+    state = _load(Path(weights_path))
+    if isinstance(state, dict) and "model" in state and isinstance(state["model"], dict):
+        state = state["model"]  # a train.fit checkpoint
+    try:
+        net.load_state_dict(state, strict=True, assign=True)
+    except RuntimeError as exc:
+        first = " ".join(str(exc).split())[:300]
+        raise DataError(
+            weights_path, None, f"checkpoint does not match {type(net).__name__}: {first}"
+        ) from exc
 
 
 def weights_id(weights_path, seed: int) -> str:
@@ -70,6 +89,23 @@ def load_images(paths, size: int) -> torch.Tensor:
         out[i] = bgr[..., ::-1] / 255.0
     out = (out - np.array(IMAGENET_MEAN, np.float32)) / np.array(IMAGENET_STD, np.float32)
     return torch.from_numpy(out.transpose(0, 3, 1, 2).copy())
+
+
+def _read_cached(file, n: int) -> np.ndarray | None:
+    """The cached (n, 4096) features in ``file``, or None to compute them; a file that cannot
+    be read, or holds another shape or non-finite values, is deleted with a warning."""
+    if file is None or not file.exists():
+        return None
+    try:
+        feats = np.load(file, allow_pickle=False)
+        if feats.shape != (n, 4096):
+            raise ValueError(f"shape {feats.shape}, expected {(n, 4096)}")
+        if not np.all(np.isfinite(feats)):
+            raise ValueError("non-finite features")
+    except CACHE_READ_ERRORS as exc:
+        discard_cache(file, exc)
+        return None
+    return feats
 
 
 def cache_key(paths, weights: str, size: int) -> str:
@@ -138,11 +174,10 @@ def extract_fc7_lists(
         key = cache_key(paths, wid, size)
         info = {"weights": wid, "size": size, "key": key, "cached": False}
         file = Path(cache_dir) / f"vgg19_fc7_{key}.npy" if cache_dir is not None else None
-        feats = np.load(file) if file is not None and file.exists() else None
-        if feats is not None and feats.shape == (len(paths), 4096):
+        feats = _read_cached(file, len(paths))
+        if feats is not None:
             info["cached"] = True
         else:
-            feats = None
             todo.append((len(out), paths, file))
         out.append([feats, info])
     if todo:

@@ -20,20 +20,27 @@ convention (metres, camera centre, quaternion of R).
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from perceptlab.geometry import quat_canonical, rotmat_to_quat
-from perceptlab.io import write_text
+from perceptlab.io import DataError, MissingFileError, read_text, write_text
 
 CAMBRIDGE_HEADER = ("Visual Landmark Dataset V1", "ImageFile, Camera Position [X Y Z W P Q R]", "")
 PANOPTIC_FIELDS = ("name", "panel", "node", "K", "distCoef", "R", "t")
 
 
-class FormatError(ValueError):
-    """A malformed dataset file; the message starts with ``file:line:``."""
+class FormatError(DataError):
+    """A malformed Cambridge or Panoptic file: ``FormatError(path, line, message)``, printed
+    ``path:line: message`` (a :class:`perceptlab.io.DataError`)."""
+
+
+# A rotation must be orthonormal to this tolerance (``|R R^T - I|`` elementwise); real
+# Panoptic calibrations are within about 1e-10, a 6-digit text round trip within 1e-6.
+ROTATION_TOL = 1e-6
 
 
 @dataclass
@@ -61,47 +68,65 @@ class CambridgeSplit:
         return [Path(p).parts[0] if len(Path(p).parts) > 1 else "" for p in self.images]
 
 
+def _is_number(word: str) -> bool:
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True
+
+
 def read_cambridge(path, check_images: bool = True) -> CambridgeSplit:
     """Read a Cambridge Landmarks ``dataset_<split>.txt``; FormatError names file and line.
 
     Rejected: a header other than the three lines above (line 3 may hold anything blank),
-    a row with other than 8 columns, a non-numeric or non-finite value, a zero quaternion,
-    and (with ``check_images``) an image file that does not exist.
+    a row with fewer than 8 columns, a non-numeric or non-finite value, a zero quaternion,
+    an absolute image path or one that leaves the dataset folder (``..``), and (with
+    ``check_images``) an image file that does not exist. Accepted: CRLF line ends, a UTF-8
+    BOM, and image names with spaces (the last seven columns are the pose). A missing file
+    raises :class:`perceptlab.io.MissingFileError` (also a FileNotFoundError).
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: Cambridge pose list not found")
-    lines = path.read_text().splitlines()
+        raise MissingFileError(path, None, "Cambridge pose list not found")
+    lines = read_text(path, "a Cambridge Landmarks pose list").splitlines()
     for i, want in enumerate(CAMBRIDGE_HEADER[:2]):
         got = lines[i].strip() if i < len(lines) else "<end of file>"
         if not got.startswith(want.split(",")[0]) or (i == 1 and "X Y Z W P Q R" not in got):
-            raise FormatError(f"{path}:{i + 1}: bad header, expected {want!r}, got {got!r}")
+            raise FormatError(path, i + 1, f"bad header, expected {want!r}, got {got!r}")
     if len(lines) < 3 or lines[2].strip():
         got = lines[2] if len(lines) >= 3 else "<end of file>"
-        raise FormatError(f"{path}:3: bad header, expected a blank third line, got {got!r}")
+        raise FormatError(path, 3, f"bad header, expected a blank third line, got {got!r}")
     images, rows = [], []
     for no, line in enumerate(lines[3:], start=4):
-        cols = line.split()
-        if not cols:
+        if not line.strip():
             continue
+        cols = line.strip().rsplit(maxsplit=7)
+        if len(cols) == 8 and any(_is_number(w) for w in cols[0].split()[1:]):
+            cols = line.split()  # an extra number, not a space in the image name
         if len(cols) != 8:
             raise FormatError(
-                f"{path}:{no}: expected 8 columns (ImageFile X Y Z W P Q R), got {len(cols)}"
+                path, no, f"expected 8 columns (ImageFile X Y Z W P Q R), got {len(cols)}"
             )
         try:
             vals = np.array([float(c) for c in cols[1:]])
         except ValueError:
-            raise FormatError(f"{path}:{no}: non-numeric pose value in {cols[1:]}") from None
+            raise FormatError(path, no, f"non-numeric pose value in {cols[1:]}") from None
         if not np.all(np.isfinite(vals)):
-            raise FormatError(f"{path}:{no}: non-finite pose value in {cols[1:]}")
+            raise FormatError(path, no, f"non-finite pose value in {cols[1:]}")
         if np.linalg.norm(vals[3:]) < 1e-12:
-            raise FormatError(f"{path}:{no}: zero quaternion (W P Q R all 0)")
+            raise FormatError(path, no, "zero quaternion (W P Q R all 0)")
+        image = Path(cols[0])
+        if image.is_absolute() or ".." in image.parts:
+            raise FormatError(
+                path, no, f"image {cols[0]!r} must be a path inside {path.parent} (no '..')"
+            )
         if check_images and not (path.parent / cols[0]).is_file():
-            raise FormatError(f"{path}:{no}: image {cols[0]!r} not found under {path.parent}")
+            raise FormatError(path, no, f"image {cols[0]!r} not found under {path.parent}")
         images.append(cols[0])
         rows.append(vals)
     if not rows:
-        raise FormatError(f"{path}:{len(lines)}: no pose rows")
+        raise FormatError(path, len(lines), "no pose rows")
     arr = np.stack(rows)
     split = path.stem.removeprefix("dataset_")
     return CambridgeSplit(path.parent, split, images, arr[:, :3], quat_canonical(arr[:, 3:]))
@@ -136,47 +161,110 @@ def _line_of(text: str, needle: str) -> int:
     return text.count("\n", 0, i) + 1 if i >= 0 else 1
 
 
+def check_camera(path, line: int | None, name: str, K, R, t, dist_coef=None) -> None:
+    """Raise :class:`FormatError` at ``path:line`` unless the camera is a sane pinhole:
+    every value finite; ``R`` orthonormal (``|R R^T - I| <= 1e-6``) with determinant +1 (not a
+    reflection); ``K`` upper triangular with positive focal lengths and last row (0, 0, 1)."""
+    where = f"camera {name!r}"
+    for field, arr in (("K", K), ("R", R), ("t", t), ("distCoef", dist_coef)):
+        if arr is not None and not np.all(np.isfinite(arr)):
+            raise FormatError(path, line, f"{where}: {field} holds a non-finite value (NaN or inf)")
+    err = float(np.abs(R @ R.T - np.eye(3)).max())
+    if err > ROTATION_TOL:
+        raise FormatError(
+            path, line, f"{where}: R is not a rotation (|R R^T - I| = {err:.2g} > {ROTATION_TOL})"
+        )
+    det = float(np.linalg.det(R))
+    if det < 0:
+        raise FormatError(path, line, f"{where}: R is not a rotation (det {det:.4f}, a reflection)")
+    if not (K[0, 0] > 0 and K[1, 1] > 0):
+        raise FormatError(
+            path,
+            line,
+            f"{where}: K must have positive focal lengths, got fx={K[0, 0]}, fy={K[1, 1]}",
+        )
+    if not np.allclose(K[2], (0, 0, 1)) or K[1, 0] != 0 or K[2, 0] != 0:
+        raise FormatError(
+            path,
+            line,
+            f"{where}: K must be upper triangular with last row (0, 0, 1), got {K.tolist()}",
+        )
+
+
 def read_panoptic_calibration(path) -> list[PanopticCamera]:
-    """Read ``calibration_<seq>.json``; a missing field or bad shape names file and line."""
+    """Read ``calibration_<seq>.json``; every camera is checked and a fault names file and line.
+
+    Rejected, at the line of the camera: a missing field, a non-numeric or non-finite value,
+    a bad shape, an ``R`` that is not a rotation, a ``K`` without positive focal lengths (see
+    :func:`check_camera`), a non-integer panel or node, and a name used by an earlier camera.
+    """
     path = Path(path)
-    text = path.read_text()
+    if not path.is_file():
+        raise MissingFileError(path, None, "Panoptic calibration not found")
+    text = read_text(path, "a Panoptic calibration JSON")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise FormatError(f"{path}:{exc.lineno}: invalid JSON: {exc.msg}") from None
+        raise FormatError(path, exc.lineno, f"invalid JSON: {exc.msg}") from None
     if not isinstance(data, dict) or not isinstance(data.get("cameras"), list):
-        raise FormatError(f"{path}:1: expected an object with a 'cameras' list")
-    cams, search_from = [], 0
+        raise FormatError(path, 1, "expected an object with a 'cameras' list")
+    cams, search_from, first_line = [], 0, {}
     for i, c in enumerate(data["cameras"]):
         # line of this camera: its "name" entry (or the previous camera's when unnamed)
-        key = f'"name": "{c.get("name")}"' if isinstance(c, dict) and "name" in c else "{"
-        pos = text.find(key, search_from)
-        pos = pos if pos >= 0 else search_from
+        if isinstance(c, dict) and "name" in c:
+            m = re.compile(r'"name"\s*:\s*' + re.escape(json.dumps(c["name"]))).search(
+                text, search_from
+            )
+            pos = m.start() if m else search_from
+        else:
+            pos = text.find("{", search_from)
+            pos = pos if pos >= 0 else search_from
         line = text.count("\n", 0, pos) + 1
         search_from = pos + 1
-        where = f"{path}:{line}: camera {i}"
+        where = f"camera {i}"
         if not isinstance(c, dict):
-            raise FormatError(f"{where}: expected an object")
+            raise FormatError(path, line, f"{where}: expected an object")
         missing = [f for f in PANOPTIC_FIELDS if f not in c]
         if missing:
-            raise FormatError(f"{where} ({c.get('name', '?')}): missing field(s) {missing}")
+            raise FormatError(
+                path, line, f"{where} ({c.get('name', '?')}): missing field(s) {missing}"
+            )
+        if (
+            not isinstance(c["name"], str | int)
+            or isinstance(c["name"], bool)
+            or not str(c["name"])
+        ):
+            raise FormatError(
+                path, line, f"{where}: name must be a non-empty string, got {c['name']!r}"
+            )
+        where = f"{where} ({c['name']})"
         try:
             K, R = np.array(c["K"], float), np.array(c["R"], float)
             t, d = np.array(c["t"], float).reshape(-1), np.array(c["distCoef"], float).reshape(-1)
         except (TypeError, ValueError):
-            raise FormatError(f"{where} ({c['name']}): non-numeric K, R, t or distCoef") from None
+            raise FormatError(path, line, f"{where}: non-numeric K, R, t or distCoef") from None
         if K.shape != (3, 3) or R.shape != (3, 3) or t.shape != (3,):
             raise FormatError(
-                f"{where} ({c['name']}): K and R must be 3x3 and t 3x1, got "
-                f"{K.shape}, {R.shape}, {t.shape}"
+                path,
+                line,
+                f"{where}: K and R must be 3x3 and t 3x1, got {K.shape}, {R.shape}, {t.shape}",
             )
-        if abs(np.linalg.det(R) - 1) > 1e-3:
+        panel_node = []
+        for f in ("panel", "node"):
+            v = c[f]
+            if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v):
+                raise FormatError(path, line, f"{where}: {f} must be an integer, got {v!r}")
+            panel_node.append(int(v))
+        check_camera(path, line, str(c["name"]), K, R, t, d)
+        name = str(c["name"])
+        if name in first_line:
             raise FormatError(
-                f"{where} ({c['name']}): R is not a rotation (det {np.linalg.det(R):.4f})"
+                path, line, f"{where}: duplicate camera name (first at line {first_line[name]})"
             )
-        cams.append(PanopticCamera(str(c["name"]), int(c["panel"]), int(c["node"]), K, d, R, t))
+        first_line[name] = line
+        cams.append(PanopticCamera(name, panel_node[0], panel_node[1], K, d, R, t))
     if not cams:
-        raise FormatError(f"{path}:{_line_of(text, 'cameras')}: empty 'cameras' list")
+        raise FormatError(path, _line_of(text, "cameras"), "empty 'cameras' list")
     return cams
 
 

@@ -19,8 +19,6 @@ World frames are z-up, metres (the Dome's Panoptic file keeps this z-up frame, i
 
 from __future__ import annotations
 
-import json
-import shutil
 from pathlib import Path
 
 import cv2
@@ -33,7 +31,7 @@ from perceptlab.camera_pose.formats import (
     write_panoptic_calibration,
 )
 from perceptlab.geometry import look_at, se3_inverse
-from perceptlab.io import write_json
+from perceptlab.io import cached_dir
 from perceptlab.sim import Box, PinholeCamera, Rectangle, Sphere, render
 from perceptlab.sim import textures as tx
 from perceptlab.sim.body import BodyPose, BodyShape, body_joints, body_primitives
@@ -378,17 +376,9 @@ def ensure_twins(data_dir, config: dict, progress: bool = True) -> bool:
     ``config`` holds the keyword arguments of :func:`write_twins`. The twins are written to
     a sibling temporary folder and swapped in whole. Returns True when it (re)generated.
     """
-    data_dir = Path(data_dir)
-    cfg_path = data_dir / "twin_config.json"
-    if cfg_path.exists() and json.loads(cfg_path.read_text()) == config:
-        return False
-    tmp = data_dir.with_name(f".{data_dir.name}.tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    write_twins(tmp, **config, progress=progress)
-    write_json(tmp / "twin_config.json", config)
-    old = data_dir.with_name(f".{data_dir.name}.old")
-    if data_dir.exists():
-        data_dir.rename(old)
-    tmp.rename(data_dir)
-    shutil.rmtree(old, ignore_errors=True)
-    return True
+    return cached_dir(
+        data_dir,
+        config,
+        lambda tmp: write_twins(tmp, **config, progress=progress),
+        stamp="twin_config.json",
+    )
