@@ -399,6 +399,7 @@ def cached_dir(
     *,
     stamp: str = "cache_key.json",
     check: Callable[[Path], Any] | None = None,
+    force: bool = False,
 ) -> bool:
     """A folder built by ``build(tmp)`` and reused while its ``key`` is unchanged.
 
@@ -407,7 +408,7 @@ def cached_dir(
     not False; otherwise ``build`` writes a fresh folder into an empty temporary sibling
     ``.<name>.build-<pid>-<random>``, the stamp is added, everything is synced, and the new
     folder replaces the old one by rename (the old one stays intact until the new one is
-    complete). ``key=None`` always rebuilds (a folder that is regenerated on demand).
+    complete). ``key=None`` or ``force`` always rebuilds (a folder regenerated on demand).
 
     An unreadable stamp, or a failing ``check``, is a corrupt entry: one :class:`CacheWarning`
     naming it, then a rebuild. Concurrent callers on one path are serialized by a lock file
@@ -425,7 +426,7 @@ def cached_dir(
         for p in path.parent.glob(f".{glob.escape(path.name)}{BUILD_MARK}*"):
             shutil.rmtree(p, ignore_errors=True)  # the lock is ours: no live build there
         shutil.rmtree(old, ignore_errors=True)
-        if key is not None and path.is_dir() and (path / stamp).exists():
+        if key is not None and not force and path.is_dir() and (path / stamp).exists():
             try:
                 stored = json.loads(read_text(path / stamp))
             except (DataError, ValueError) as exc:
