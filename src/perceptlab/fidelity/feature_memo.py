@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from perceptlab.fidelity.features import FEATURE_NAMES, image_features
-from perceptlab.io import atomic_path
+from perceptlab.io import CACHE_READ_ERRORS, atomic_path, discard_cache
 
 MEMO_NAME = "image_features.npz"
 # bump when image_features changes: a memo of another version is ignored and rewritten
@@ -52,16 +52,22 @@ def _key(path) -> str:
 
 
 def _read_memo(path: Path) -> dict[str, np.ndarray]:
-    """The memo's entries; a missing, unreadable or other-version memo counts as empty
-    (it is a cache: the features are simply computed again)."""
+    """The memo's entries; a missing or other-version memo counts as empty, an unreadable
+    one is deleted with a warning naming it (it is a cache: the features are computed again)."""
+    if not path.exists():
+        return {}
     try:
         with np.load(path, allow_pickle=False) as z:
             if int(z["version"]) != FEATURES_VERSION or z["features"].shape[1:] != (
                 len(FEATURE_NAMES),
             ):
                 return {}
-            return dict(zip(z["keys"].tolist(), z["features"]))
-    except (OSError, KeyError, ValueError):
+            keys, feats = z["keys"].tolist(), z["features"]
+        if len(keys) != len(feats) or not np.all(np.isfinite(feats)):
+            raise ValueError(f"{len(keys)} keys for {len(feats)} feature rows, or non-finite")
+        return dict(zip(keys, feats))
+    except CACHE_READ_ERRORS as exc:
+        discard_cache(path, exc)
         return {}
 
 

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from perceptlab.geometry import pose_from_quat_t, quat_canonical
-from perceptlab.io import atomic_path, write_json, write_text
+from perceptlab.io import DataError, atomic_path, read_text, write_json, write_text
 
 DEPTH_FACTOR = 5000.0  # TUM: a 16-bit depth value of 5000 is one metre
 
@@ -42,13 +42,17 @@ TUM_INTRINSICS = {
 }
 
 
-class TumFormatError(ValueError):
-    """A malformed sequence file; the message starts with ``path:line:``."""
+class TumFormatError(DataError):
+    """A malformed sequence file: ``TumFormatError(path, line, message)``, printed
+    ``path:line: message`` (a :class:`perceptlab.io.DataError`)."""
 
-    def __init__(self, path, line: int | None, msg: str):
-        self.path, self.line = Path(path), line
-        where = f"{path}:{line}" if line is not None else f"{path}"
-        super().__init__(f"{where}: {msg}")
+
+def _text(path: Path, what: str) -> str:
+    """``path`` read by the io policy (UTF-8, BOM dropped), failures as TumFormatError."""
+    try:
+        return read_text(path, what)
+    except DataError as exc:
+        raise TumFormatError(exc.path, exc.line, exc.message) from None
 
 
 # --------------------------------------------------------------------------- plain tables
@@ -59,11 +63,10 @@ def _data_lines(path: Path):
     path = Path(path)
     if not path.is_file():
         raise TumFormatError(path, None, "file not found")
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        for no, line in enumerate(fh, 1):
-            s = line.strip()
-            if s and not s.startswith("#"):
-                yield no, s.replace(",", " ").split()
+    for no, line in enumerate(_text(path, "a TUM text file").splitlines(), 1):
+        s = line.strip()
+        if s and not s.startswith("#"):
+            yield no, s.replace(",", " ").split()
 
 
 def _numbers(path: Path, n_cols: int, what: str):
@@ -151,10 +154,16 @@ def write_trajectory(path, t, xyz, q_wxyz, header: str = "trajectory") -> Path:
 
 
 def read_file_list(path):
-    """A TUM ``rgb.txt``/``depth.txt``: (t (N,), names list, line numbers (N,))."""
+    """A TUM ``rgb.txt``/``depth.txt``: (t (N,), names list, line numbers (N,)).
+
+    A name must be relative and stay inside the list's folder (no ``..``); a name with spaces
+    is accepted when that file exists (otherwise the extra words are a column-count error).
+    """
     path = Path(path)
     ts, names, lines = [], [], []
     for no, f in _data_lines(path):
+        if len(f) > 2 and (path.parent / " ".join(f[1:])).is_file():
+            f = [f[0], " ".join(f[1:])]
         if len(f) != 2:
             raise TumFormatError(
                 path, no, f"image list line has {len(f)} columns, expected 2 (timestamp filename)"
@@ -167,6 +176,10 @@ def read_file_list(path):
             raise TumFormatError(path, no, f"NaN or infinite timestamp {f[0]!r}")
         if ts and t <= ts[-1]:
             raise TumFormatError(path, no, f"timestamp {f[0]} does not increase")
+        if Path(f[1]).is_absolute() or ".." in Path(f[1]).parts:
+            raise TumFormatError(
+                path, no, f"image {f[1]!r} must be a path inside {path.parent} (no '..')"
+            )
         ts.append(t)
         names.append(f[1])
         lines.append(no)
@@ -250,26 +263,66 @@ def read_intrinsics(root, width: int = 640, height: int = 480) -> Intrinsics:
     root = Path(root)
     p = root / "intrinsics.json"
     if p.exists():
-        try:
-            d = json.loads(p.read_text())
-            intr = Intrinsics(
-                float(d["fx"]),
-                float(d["fy"]),
-                float(d["cx"]),
-                float(d["cy"]),
-                int(d["width"]),
-                int(d["height"]),
-                float(d.get("depth_factor", DEPTH_FACTOR)),
-            )
-        except (ValueError, KeyError, TypeError) as exc:
-            raise TumFormatError(p, None, f"bad intrinsics ({type(exc).__name__}: {exc})") from None
-        if min(intr.fx, intr.fy, intr.width, intr.height, intr.depth_factor) <= 0:
-            raise TumFormatError(p, None, f"intrinsics must be positive, got {d}")
-        return intr
+        return _read_intrinsics_json(p)
     key = next((k for k in ("freiburg1", "freiburg2", "freiburg3") if k in root.name), "default")
     fx, fy, cx, cy = TUM_INTRINSICS[key]
     sx, sy = width / 640.0, height / 480.0  # the calibrations are for 640x480 images
     return Intrinsics(fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5, width, height)
+
+
+def _read_intrinsics_json(p: Path) -> Intrinsics:
+    """Every field checked, finite first: fx, fy, depth_factor > 0; width, height positive
+    integers; the principal point inside the image. Errors name the file, line and key."""
+    text = _text(p, "intrinsics JSON")
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise TumFormatError(p, exc.lineno, f"invalid JSON: {exc.msg}") from None
+    if not isinstance(d, dict):
+        raise TumFormatError(p, 1, f"expected an object of intrinsics, got {type(d).__name__}")
+
+    def line_of(k: str) -> int | None:
+        i = text.find(f'"{k}"')
+        return text.count("\n", 0, i) + 1 if i >= 0 else None
+
+    def number(k: str, integer: bool = False, default=None) -> float:
+        if k not in d:
+            if default is not None:
+                return default
+            raise TumFormatError(p, None, "missing", key=k)
+        v = d[k]
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise TumFormatError(p, line_of(k), f"must be a number, got {v!r}", key=k)
+        if not math.isfinite(v):
+            raise TumFormatError(p, line_of(k), f"must be finite, got {v!r}", key=k)
+        if integer and v != int(v):
+            raise TumFormatError(p, line_of(k), f"must be an integer, got {v!r}", key=k)
+        return v
+
+    vals = {k: number(k) for k in ("fx", "fy", "cx", "cy")}
+    w, h = int(number("width", True)), int(number("height", True))
+    factor = number("depth_factor", default=DEPTH_FACTOR)
+    for k, v in (("fx", vals["fx"]), ("fy", vals["fy"]), ("width", w), ("height", h)):
+        if v <= 0:
+            raise TumFormatError(p, line_of(k), f"must be > 0, got {v!r}", key=k)
+    if factor <= 0:
+        raise TumFormatError(
+            p, line_of("depth_factor"), f"must be > 0, got {factor!r}", key="depth_factor"
+        )
+    for k, size in (("cx", w), ("cy", h)):
+        if not -0.5 <= vals[k] <= size - 0.5:
+            raise TumFormatError(
+                p, line_of(k), f"principal point outside the {w}x{h} image, got {vals[k]!r}", key=k
+            )
+    return Intrinsics(
+        float(vals["fx"]),
+        float(vals["fy"]),
+        float(vals["cx"]),
+        float(vals["cy"]),
+        w,
+        h,
+        float(factor),
+    )
 
 
 # --------------------------------------------------------------------------- images
@@ -326,7 +379,18 @@ class Sequence:
             raise TumFormatError(
                 path, None, f"unreadable image (listed at {self._where('rgb', i)})"
             )
+        self._check_size(path, img, "rgb", i)
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+    def _check_size(self, path: Path, img: np.ndarray, kind: str, i: int) -> None:
+        want = (self.intrinsics.height, self.intrinsics.width)
+        if img.shape[:2] != want:
+            raise TumFormatError(
+                path,
+                None,
+                f"image is {img.shape[1]}x{img.shape[0]} but the intrinsics say "
+                f"{want[1]}x{want[0]} (listed at {self._where(kind, i)})",
+            )
 
     def gray(self, i: int) -> np.ndarray:
         return cv2.cvtColor(self.rgb(i), cv2.COLOR_RGB2GRAY)
@@ -350,6 +414,7 @@ class Sequence:
                 f"{d.dtype} {d.shape} (listed at "
                 f"{self._where('depth', j)})",
             )
+        self._check_size(path, d, "depth", j)
         return d.astype(np.float32) / np.float32(self.intrinsics.depth_factor)
 
 
@@ -406,15 +471,29 @@ def load_sequence(root, max_dt: float = 0.02, check_files: bool = True) -> Seque
     depth_index = np.full(len(rgb_t), -1, int)
     depth_index[ia] = ib
     w, h = 640, 480
-    if rgb_files and check_files and not (root / "intrinsics.json").exists():
-        img = cv2.imread(str(rgb_files[0]), cv2.IMREAD_UNCHANGED)
-        if img is not None:
-            h, w = img.shape[:2]
+    first = None
+    if rgb_files and check_files:
+        first = cv2.imread(str(rgb_files[0]), cv2.IMREAD_UNCHANGED)
+        if first is None:
+            raise TumFormatError(
+                rgb_files[0],
+                None,
+                f"unreadable image (listed at {root / 'rgb.txt'}:{rgb_lines[0]})",
+            )
+        h, w = first.shape[:2]
+    intrinsics = read_intrinsics(root, w, h)
+    if first is not None and (intrinsics.height, intrinsics.width) != (h, w):
+        raise TumFormatError(
+            root / "intrinsics.json",
+            None,
+            f"width x height {intrinsics.width}x{intrinsics.height} do not match the images: "
+            f"{rgb_files[0]} is {w}x{h}",
+        )
     gt = read_trajectory(root / "groundtruth.txt") if (root / "groundtruth.txt").exists() else None
     est = read_trajectory(root / "estimate.txt") if (root / "estimate.txt").exists() else None
     seq = Sequence(
         root,
-        read_intrinsics(root, w, h),
+        intrinsics,
         rgb_t,
         rgb_files,
         depth_files,

@@ -12,8 +12,6 @@ of odometry error is what the images show, as in the paper.
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -31,7 +29,7 @@ from perceptlab.fidelity.formats import (
 )
 from perceptlab.fidelity.odometry import RGBDOdometry
 from perceptlab.geometry import rotmat_to_quat, se3_inverse
-from perceptlab.io import write_json, write_text
+from perceptlab.io import cached_dir, write_text
 from perceptlab.sim import PinholeCamera, render, sensors
 from perceptlab.sim import textures as tx
 from perceptlab.sim.scenes import CLUTTER, SHEET, WALL, clutter_boxes, room, wall_panel
@@ -254,33 +252,34 @@ def _one(args):
     return i
 
 
+def _write_flights(out: Path, cfg: TwinConfig, processes: int, progress: bool) -> None:
+    jobs = [(cfg, i, str(out)) for i in range(cfg.n_flights)]
+    if processes > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(processes) as pool:
+            done = pool.imap_unordered(_one, jobs)
+            if progress:
+                from tqdm.auto import tqdm
+
+                done = tqdm(done, total=len(jobs), desc="twin flights")
+            list(done)
+    else:
+        for job in jobs:
+            _one(job)
+
+
 def generate_twin(out_dir, cfg: TwinConfig, processes: int = 1, progress: bool = True) -> list:
     """Write all flights of ``cfg`` into ``out_dir`` (built in a temporary sibling and moved
-    in, so an interrupted run leaves no half twin). Returns the flight folders."""
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    try:
-        jobs = [(cfg, i, str(tmp)) for i in range(cfg.n_flights)]
-        if processes > 1:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(processes) as pool:
-                done = pool.imap_unordered(_one, jobs)
-                if progress:
-                    from tqdm.auto import tqdm
-
-                    done = tqdm(done, total=len(jobs), desc="twin flights")
-                list(done)
-        else:
-            for job in jobs:
-                _one(job)
-        write_json(tmp / "twin_config.json", asdict(cfg))
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        tmp.rename(out_dir)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    in by :func:`perceptlab.io.cached_dir`, so an interrupted run leaves no half twin).
+    Returns the flight folders."""
+    cached_dir(
+        out_dir,
+        asdict(cfg),
+        lambda tmp: _write_flights(tmp, cfg, processes, progress),
+        stamp="twin_config.json",
+        force=True,
+    )
     return flight_dirs(out_dir)
 
 
@@ -293,18 +292,20 @@ def flight_dirs(root) -> list[Path]:
 
 
 def ensure_twin(out_dir, cfg: TwinConfig, processes: int = 2) -> list[Path]:
-    """The cached twin in ``out_dir`` if its ``twin_config.json`` equals ``cfg``, else a new one."""
-    import json
+    """The cached twin in ``out_dir`` if its ``twin_config.json`` equals ``cfg`` and all its
+    flights are there, else a new one (a corrupt stamp or a lost flight: warned, rebuilt)."""
 
-    p = Path(out_dir) / "twin_config.json"
-    if p.exists():
-        try:
-            same = json.loads(p.read_text()) == asdict(cfg)
-        except ValueError:
-            same = False
-        if same and len(flight_dirs(out_dir)) == cfg.n_flights:
-            return flight_dirs(out_dir)
-    return generate_twin(out_dir, cfg, processes=processes)
+    def complete(p: Path) -> bool:
+        return len(flight_dirs(p)) == cfg.n_flights
+
+    cached_dir(
+        out_dir,
+        asdict(cfg),
+        lambda tmp: _write_flights(tmp, cfg, processes, True),
+        stamp="twin_config.json",
+        check=complete,
+    )
+    return flight_dirs(out_dir)
 
 
 def full_config(seed: int = 0) -> TwinConfig:

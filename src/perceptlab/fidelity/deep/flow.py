@@ -24,7 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perceptlab.io import atomic_path, write_json
+from perceptlab.io import CACHE_READ_ERRORS, atomic_path, discard_cache, read_text, write_json
 
 __all__ = [
     "FARNEBACK_MATLAB_DEFAULTS",
@@ -182,6 +182,9 @@ class InputNormalizer:
         return ((np.asarray(x, dtype=np.float32) - m) / s).astype(np.float32)
 
 
+INPUT_ARRAYS = ("flow_downsample", "flow_crop", "image_downsample", "image_crop", "flow_norm")
+
+
 def _cache_key(image_paths: Sequence[Path], params: dict, size: tuple[int, int]) -> dict:
     h = hashlib.sha1()
     for p in image_paths:
@@ -212,11 +215,20 @@ def cached_sequence_inputs(
     npz, cfg = Path(cache_dir) / "inputs.npz", Path(cache_dir) / "config.json"
     if npz.exists() and cfg.exists():
         try:
-            if json.loads(cfg.read_text()) == key:
-                with np.load(npz) as z:
-                    return {k: z[k] for k in z.files}
-        except (OSError, ValueError):
-            pass  # unreadable cache: rebuild it
+            if json.loads(read_text(cfg)) != key:
+                return None  # another config: rebuilt and overwritten, nothing is wrong
+            with np.load(npz, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+            missing = {*INPUT_ARRAYS} - set(arrays)
+            if missing:
+                raise KeyError(f"missing arrays {sorted(missing)}")
+            bad = [k for k in INPUT_ARRAYS if len(arrays[k]) != len(paths)]
+            if bad:
+                raise ValueError(f"{bad} do not hold {len(paths)} frames")
+            return arrays
+        except CACHE_READ_ERRORS as exc:  # unreadable cache: delete it, it is rebuilt
+            discard_cache(npz, exc)
+            cfg.unlink(missing_ok=True)
     return None
 
 
@@ -255,10 +267,7 @@ def sequence_inputs(
     npz, cfg = cache_dir / "inputs.npz", cache_dir / "config.json"
     from tqdm.auto import tqdm
 
-    out: dict[str, list] = {
-        k: []
-        for k in ("flow_downsample", "flow_crop", "image_downsample", "image_crop", "flow_norm")
-    }
+    out: dict[str, list] = {k: [] for k in INPUT_ARRAYS}
     prev = None
     for p in tqdm(paths, desc=f"flow {cache_dir.name}", disable=not progress, leave=False):
         img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
