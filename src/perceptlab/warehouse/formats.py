@@ -10,25 +10,60 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from perceptlab.io import DataError, MissingFileError, read_text
 from perceptlab.sim import PinholeCamera
 
 N_KEYPOINTS = 17
 
 
 def load_camera(data_dir) -> tuple[PinholeCamera, dict]:
-    """``camera.json`` -> (PinholeCamera, the whole record)."""
+    """``camera.json`` -> (PinholeCamera, the whole record).
+
+    Every field is checked, finiteness first: ``fx``, ``fy`` > 0 px, ``width``, ``height``
+    positive integers, the principal point ``cx``, ``cy`` inside the image, ``depth_scale``
+    (units per metre, default 1000) > 0. A fault raises :class:`perceptlab.io.DataError`
+    naming the file, the line and the key; a missing file :class:`MissingFileError`.
+    """
     path = Path(data_dir) / "camera.json"
+    if not path.is_file():
+        raise MissingFileError(path, None, "camera file missing")
+    text = read_text(path, "the camera JSON")
     try:
-        rec = json.loads(path.read_text())
-        cam = PinholeCamera.from_intrinsics(
-            rec["fx"], rec["fy"], rec["cx"], rec["cy"], rec["width"], rec["height"]
-        )
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: camera file missing") from None
-    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: bad camera record ({exc})") from None
+        rec = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DataError(path, exc.lineno, f"invalid JSON ({exc.msg})") from None
+    if not isinstance(rec, dict):
+        raise DataError(path, 1, f"expected a JSON object, got {type(rec).__name__}")
+
+    def line_of(k):
+        i = text.find(f'"{k}"')
+        return text.count("\n", 0, i) + 1 if i >= 0 else None
+
+    def number(k, integer=False, positive=False):
+        if k not in rec:
+            raise DataError(path, None, "missing", key=k)
+        v = rec[k]
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise DataError(path, line_of(k), f"must be a number, got {v!r}", key=k)
+        if not math.isfinite(v):
+            raise DataError(path, line_of(k), f"must be finite, got {v!r}", key=k)
+        if integer and v != int(v):
+            raise DataError(path, line_of(k), f"must be an integer, got {v!r}", key=k)
+        if positive and not v > 0:
+            raise DataError(path, line_of(k), f"must be > 0, got {v!r}", key=k)
+        return int(v) if integer else float(v)
+
+    fx, fy = number("fx", positive=True), number("fy", positive=True)
+    w, h = number("width", True, True), number("height", True, True)
+    cx, cy = number("cx"), number("cy")
+    for k, v, size in (("cx", cx, w), ("cy", cy, h)):
+        if not -0.5 <= v <= size - 0.5:
+            raise DataError(
+                path, line_of(k), f"principal point outside the {w}x{h} image, got {v}", key=k
+            )
     rec.setdefault("depth_scale", 1000.0)
-    return cam, rec
+    rec["depth_scale"] = number("depth_scale", positive=True)
+    return PinholeCamera.from_intrinsics(fx, fy, cx, cy, w, h), rec
 
 
 @dataclass
@@ -65,22 +100,34 @@ class Annotations:
 
 
 def _fail(path, lineno, msg):
-    raise ValueError(f"{path}:{lineno}: {msg}")
+    raise DataError(path, lineno, msg)
+
+
+def _relative(path, lineno, field, value) -> str:
+    """A file named in a record: a string path inside the data folder (no ``..``)."""
+    if not isinstance(value, str) or not value.strip():
+        _fail(path, lineno, f"{field!r} must be a relative file path, got {value!r}")
+    p = Path(value)
+    if p.is_absolute() or ".." in p.parts:
+        _fail(path, lineno, f"{field!r} must be a path inside the data folder, got {value!r}")
+    return value
 
 
 def load_annotations(path, camera: PinholeCamera) -> Annotations:
     """Read one ``annotations_<split>.jsonl``; every bad line fails with file and line.
 
     Rejected: invalid JSON, a keypoint list that is not 17 x [x, y, confidence, depth],
-    non-finite numbers, a negative/zero/NaN distance, a box that is empty or outside the
-    ``camera`` image.
+    non-finite numbers, a confidence outside [0, 1], a negative keypoint depth, a
+    negative/zero/NaN distance or clustered distance, a position that is not two finite
+    numbers, a box that is empty or outside the ``camera`` image, an image or depth map path
+    that is not a relative path inside the data folder.
     """
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"{path}: annotation file missing")
+        raise MissingFileError(path, None, "annotation file missing")
     kps, boxes, dist, dcl, pos, frames, images, dmaps = [], [], [], [], [], [], [], []
     W, H = camera.width, camera.height
-    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+    for lineno, line in enumerate(read_text(path, "annotations JSON lines").splitlines(), 1):
         if not line.strip():
             continue
         try:
@@ -112,6 +159,12 @@ def load_annotations(path, camera: PinholeCamera) -> Annotations:
             _fail(path, lineno, "non-numeric keypoints, box or distance")
         if not np.isfinite(kp).all():
             _fail(path, lineno, "non-finite keypoint values")
+        bad = np.flatnonzero((kp[:, 2] < 0) | (kp[:, 2] > 1))
+        if bad.size:
+            _fail(path, lineno, f"keypoint {bad[0]} confidence {kp[bad[0], 2]} is outside [0, 1]")
+        bad = np.flatnonzero(kp[:, 3] < 0)
+        if bad.size:
+            _fail(path, lineno, f"keypoint {bad[0]} depth {kp[bad[0], 3]} m is negative")
         if not (math.isfinite(d) and d > 0):
             _fail(path, lineno, f"distance must be a positive finite number, got {rec['distance']}")
         if box.shape != (4,) or not np.isfinite(box).all():
@@ -119,16 +172,36 @@ def load_annotations(path, camera: PinholeCamera) -> Annotations:
         x0, y0, x1, y1 = box
         if not (0 <= x0 < x1 <= W and 0 <= y0 < y1 <= H):
             _fail(path, lineno, f"box {rec['box']} is empty or outside the {W}x{H} image")
+        dc = rec.get("distance_clustered", d)
+        dc = d if dc is None else dc
+        if (
+            isinstance(dc, bool)
+            or not isinstance(dc, int | float)
+            or not (math.isfinite(dc) and dc > 0)
+        ):
+            _fail(path, lineno, f"distance_clustered must be a positive finite number, got {dc!r}")
+        xy = rec.get("position", [np.nan, np.nan])
+        if "position" in rec:
+            try:
+                xy = np.asarray(xy, float)
+            except (TypeError, ValueError):
+                xy = None
+            if xy is None or xy.shape != (2,) or not np.isfinite(xy).all():
+                _fail(
+                    path,
+                    lineno,
+                    f"'position' must be two finite numbers [x, y], got {rec['position']}",
+                )
         kps.append(kp)
         boxes.append(box)
         dist.append(d)
-        dcl.append(float(rec.get("distance_clustered", d) or d))
-        pos.append(rec.get("position", [np.nan, np.nan]))
+        dcl.append(float(dc))
+        pos.append(xy)
+        images.append(_relative(path, lineno, "image", rec["image"]))
+        dmaps.append(_relative(path, lineno, "depth_map", rec["depth_map"]))
         frames.append(str(rec.get("frame", rec["image"])))
-        images.append(rec["image"])
-        dmaps.append(rec["depth_map"])
     if not dist:
-        raise ValueError(f"{path}: no annotations")
+        raise DataError(path, None, "no annotations")
     return Annotations(
         np.stack(kps),
         np.stack(boxes),
@@ -142,19 +215,40 @@ def load_annotations(path, camera: PinholeCamera) -> Annotations:
 
 
 def read_rgb(path) -> np.ndarray:
+    """A colour image as (H, W, 3) uint8 RGB; a missing or unreadable file names itself."""
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
-        raise FileNotFoundError(f"{path}: cannot read image")
+        if not Path(path).is_file():
+            raise MissingFileError(path, None, "cannot read image: file missing")
+        raise DataError(path, None, "cannot read image: not an image file")
     return img[..., ::-1].copy()
 
 
 def read_depth(path, depth_scale: float = 1000.0) -> np.ndarray:
-    """uint16 depth PNG -> float32 metres (0 = no return)."""
+    """uint16 depth PNG -> float32 metres (0 = no return).
+
+    An 8-bit or multi-channel file is rejected (it would read as wrong metres), and so is a
+    ``depth_scale`` that is not a positive finite number (it would fill the map with inf).
+    """
+    if isinstance(depth_scale, bool) or not (
+        isinstance(depth_scale, int | float | np.number)
+        and math.isfinite(depth_scale)
+        and depth_scale > 0
+    ):
+        raise DataError(
+            None, None, f"must be a positive finite number, got {depth_scale!r}", key="depth_scale"
+        )
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise FileNotFoundError(f"{path}: cannot read depth map")
+        if not Path(path).is_file():
+            raise MissingFileError(path, None, "cannot read depth map: file missing")
+        raise DataError(path, None, "cannot read depth map: not an image file")
     if img.ndim != 2:
-        raise ValueError(f"{path}: depth map must be single-channel, got shape {img.shape}")
+        raise DataError(path, None, f"depth map must be single-channel, got shape {img.shape}")
+    if img.dtype != np.uint16:
+        raise DataError(
+            path, None, f"depth map must be a 16-bit PNG (depth_scale units), got {img.dtype}"
+        )
     return img.astype(np.float32) / float(depth_scale)
 
 
@@ -167,16 +261,20 @@ def load_freespace(data_dir, split: str) -> tuple[np.ndarray, np.ndarray, list]:
     data_dir = Path(data_dir)
     lst = data_dir / f"freespace_{split}.txt"
     if not lst.exists():
-        raise FileNotFoundError(f"{lst}: free-space list missing")
+        raise MissingFileError(lst, None, "free-space list missing")
     imgs, masks, names = [], [], []
-    for lineno, line in enumerate(lst.read_text().splitlines(), 1):
+    for lineno, line in enumerate(read_text(lst, "a free-space list").splitlines(), 1):
         if not line.strip():
             continue
         parts = line.split()
         if len(parts) != 2:
             _fail(lst, lineno, f"expected 'image mask', got {line!r}")
-        img_p, mask_p = data_dir / parts[0], data_dir / parts[1]
-        img = read_rgb(img_p)
+        img_p = data_dir / _relative(lst, lineno, "image", parts[0])
+        mask_p = data_dir / _relative(lst, lineno, "mask", parts[1])
+        try:
+            img = read_rgb(img_p)
+        except DataError as exc:
+            _fail(lst, lineno, str(exc))
         m = cv2.imread(str(mask_p), cv2.IMREAD_GRAYSCALE)
         if m is None:
             _fail(lst, lineno, f"cannot read mask {mask_p}")
@@ -191,7 +289,14 @@ def load_freespace(data_dir, split: str) -> tuple[np.ndarray, np.ndarray, list]:
         masks.append((m > 127).astype(np.uint8))
         names.append(parts[0])
     if not imgs:
-        raise ValueError(f"{lst}: no image/mask pairs")
-    if len({i.shape for i in imgs}) != 1:
-        raise ValueError(f"{lst}: images of different sizes")
+        raise DataError(lst, None, "no image/mask pairs")
+    shapes = [i.shape for i in imgs]
+    if len(set(shapes)) != 1:
+        k = next(k for k, sh in enumerate(shapes) if sh != shapes[0])
+        raise DataError(
+            lst,
+            None,
+            f"images of different sizes: {names[0]} is {shapes[0][1]}x{shapes[0][0]}, "
+            f"{names[k]} is {shapes[k][1]}x{shapes[k][0]}",
+        )
     return np.stack(imgs), np.stack(masks), names

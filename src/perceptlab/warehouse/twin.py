@@ -30,7 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perceptlab.io import write_bytes, write_json, write_text
+from perceptlab.io import cached_dir, write_bytes, write_json, write_text
 from perceptlab.sim import PinholeCamera, render
 from perceptlab.sim import sensors as sn
 from perceptlab.warehouse.depth import ground_truth_distance, validate_keypoint_depth
@@ -202,13 +202,18 @@ def _write_png(path: Path, img: np.ndarray) -> None:
 def ensure_twin(
     data_dir, n_frames: int, seed: int = 0, scale: float = 1.0, progress: bool = True
 ) -> Path:
-    """Generate the full-scale twin into ``data_dir`` unless a matching one is cached there."""
+    """Generate the full-scale twin into ``data_dir`` unless a matching one is cached there.
+
+    Built in a temporary sibling and swapped in whole (:func:`perceptlab.io.cached_dir`), so
+    an interrupted run never leaves a half-written twin that a later run would trust.
+    """
     data_dir = Path(data_dir)
     # version 3: the sim.body abduction fix (arms swing outward), workers kept clear of the lens
     config = {"version": 3, "n_frames": n_frames, "seed": seed, "scale": scale}
-    cfg_path = data_dir / "twin_config.json"
-    if cfg_path.exists() and json.loads(cfg_path.read_text()) == config:
-        return data_dir
-    write_twin(data_dir, n_frames, seed, scale, progress=progress)
-    write_json(cfg_path, config)
+    cached_dir(
+        data_dir,
+        config,
+        lambda tmp: write_twin(tmp, n_frames, seed, scale, progress=progress),
+        stamp="twin_config.json",
+    )
     return data_dir
