@@ -78,7 +78,7 @@ def test_orientation_round_trip_and_full_image_fallback(tmp_path):
 def test_invalid_json_names_file_and_line(tmp_path):
     _, _, jp, _ = _mt(tmp_path)
     jp.write_text('{\n  "Class": "standing",\n  "ROI_X": 10,,\n}')
-    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 3"):
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}:3"):
         nicr.load_multitask(tmp_path, "train")
 
 
@@ -87,7 +87,7 @@ def test_unknown_class_names_file_and_line(tmp_path):
     obj = json.loads(jp.read_text())
     obj["Class"] = "jumping"
     jp.write_text(json.dumps(obj, indent=2))
-    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 2: unknown Class"):
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}:2: unknown Class"):
         nicr.load_multitask(tmp_path, "train")
 
 
@@ -96,7 +96,7 @@ def test_orientation_outside_range_names_file_and_line(tmp_path):
     obj = json.loads(jp.read_text())
     obj["Degree"] = 360.0
     jp.write_text(json.dumps(obj, indent=2))
-    msg = rf"{jp.name}, line 2: Degree 360.0 is outside"
+    msg = rf"{jp.name}:2: Degree 360.0 is outside"
     with pytest.raises(nicr.DatasetFormatError, match=msg):
         nicr.load_orientation(tmp_path, "train")
 
@@ -114,7 +114,7 @@ def test_roi_outside_mask(tmp_path):
     obj = json.loads(jp.read_text())
     obj["ROI_X"] = 600
     jp.write_text(json.dumps(obj, indent=2))
-    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 3: ROI"):
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}:3: ROI"):
         nicr.load_multitask(tmp_path, "train")
 
 
@@ -176,10 +176,10 @@ def test_orientation_mask_mismatch_and_bad_roi(tmp_path):
     obj = json.loads(jp.read_text())
     obj["ROI_x"] = {"small": [5, 2]}
     jp.write_text(json.dumps(obj, indent=2))
-    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 3: ROI_x must hold"):
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}:3: ROI_x must hold"):
         nicr.load_orientation(tmp_path, "train")
     obj.pop("ROI_x")
     obj["Degree"] = "north"
     jp.write_text(json.dumps(obj, indent=2))
-    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 2: 'Degree' has the"):
+    with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}:2: 'Degree' has the"):
         nicr.load_orientation(tmp_path, "train")

@@ -53,7 +53,7 @@ def test_bad_frame_files_name_the_file(tmp_path):
     jp = tmp_path / "f-0000.json"
     good = jp.read_text()
     jp.write_text('{\n  "persons": [],\n  "T_cw": [1, 2,,]\n}')
-    with pytest.raises(nicr.DatasetFormatError, match=r"f-0000.json, line 3"):
+    with pytest.raises(nicr.DatasetFormatError, match=r"f-0000.json:3"):
         generate.load_frames(tmp_path)
     jp.write_text(json.dumps({"persons": []}))
     with pytest.raises(nicr.DatasetFormatError, match=r"f-0000.json: bad frame json"):

@@ -35,7 +35,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perceptlab.io import atomic_path, write_json
+from perceptlab.io import DataError, atomic_path, read_text, write_json
 
 MT_SPLITS = ("train", "valid", "test")
 OR_SPLITS = {"train": "training", "valid": "validation", "test": "test"}
@@ -62,8 +62,15 @@ class PatchRecord:
     mask: np.ndarray
 
 
-class DatasetFormatError(ValueError):
-    """A file of a NICR layout that cannot be read or does not fit its partners."""
+class DatasetFormatError(DataError):
+    """A file of a NICR layout that cannot be read or does not fit its partners:
+    ``DatasetFormatError(path, line, message)``, printed ``path:line: message`` (a
+    :class:`perceptlab.io.DataError`). A single string argument is taken as the whole message."""
+
+    def __init__(self, path, line=None, message=None, *, key=None):
+        if message is None and line is None and key is None:
+            path, message = None, str(path)  # the older one-string form
+        super().__init__(path, line, message, key=key)
 
 
 # --------------------------------------------------------------------------- images
@@ -93,22 +100,22 @@ def read_depth(path) -> np.ndarray:
     """A 16-bit depth image (PGM or PNG) as uint16; DatasetFormatError naming the file."""
     path = Path(path)
     if not path.exists():
-        raise DatasetFormatError(f"{path}: depth file is missing")
+        raise DatasetFormatError(path, None, "depth file is missing")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None or img.ndim != 2 or img.size == 0:
-        raise DatasetFormatError(f"{path}: not a readable single-channel depth image")
+        raise DatasetFormatError(path, None, "not a readable single-channel depth image")
     if img.dtype != np.uint16:
-        raise DatasetFormatError(f"{path}: depth must be 16-bit, got {img.dtype}")
+        raise DatasetFormatError(path, None, f"depth must be 16-bit, got {img.dtype}")
     return img
 
 
 def read_mask(path) -> np.ndarray:
     path = Path(path)
     if not path.exists():
-        raise DatasetFormatError(f"{path}: mask file is missing")
+        raise DatasetFormatError(path, None, "mask file is missing")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
-        raise DatasetFormatError(f"{path}: not a readable mask image")
+        raise DatasetFormatError(path, None, "not a readable mask image")
     if img.ndim == 3:
         img = img[..., 0]
     return img > 0
@@ -116,33 +123,38 @@ def read_mask(path) -> np.ndarray:
 
 def _read_json(path: Path) -> tuple[dict, str]:
     if not path.exists():
-        raise DatasetFormatError(f"{path}: json file is missing")
-    text = path.read_text(encoding="utf-8", errors="replace")
+        raise DatasetFormatError(path, None, "json file is missing")
+    try:
+        text = read_text(path, "a NICR json")
+    except DataError as exc:
+        raise DatasetFormatError(exc.path, exc.line, exc.message) from None
     try:
         obj = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise DatasetFormatError(f"{path}, line {exc.lineno}: invalid json ({exc.msg})") from exc
+        raise DatasetFormatError(path, exc.lineno, f"invalid json ({exc.msg})") from exc
     if not isinstance(obj, dict):
-        raise DatasetFormatError(f"{path}, line 1: expected a json object")
+        raise DatasetFormatError(path, 1, "expected a json object")
     return obj, text
 
 
-def _where(path: Path, text: str, key: str) -> str:
-    """'file, line N' of a key in a json text (the file alone if the key is absent)."""
+def _line(text: str, key: str) -> int | None:
+    """The line of a key in a json text (None if the key is absent)."""
     for i, line in enumerate(text.splitlines(), start=1):
         if f'"{key}"' in line:
-            return f"{path}, line {i}"
-    return str(path)
+            return i
+    return None
 
 
 def _get(obj: dict, key: str, path: Path, text: str, kind=(int, float)):
     if key not in obj:
-        raise DatasetFormatError(f"{path}: json lacks the key {key!r}")
+        raise DatasetFormatError(path, None, f"json lacks the key {key!r}")
     v = obj[key]
     if isinstance(v, bool) or not isinstance(v, kind):
         raise DatasetFormatError(
-            f"{_where(path, text, key)}: {key!r} has the wrong type ({type(v).__name__})"
+            path, _line(text, key), f"{key!r} has the wrong type ({type(v).__name__})"
         )
+    if isinstance(v, float) and not np.isfinite(v):
+        raise DatasetFormatError(path, _line(text, key), f"{key!r} must be finite, got {v}")
     return v
 
 
@@ -194,7 +206,7 @@ def load_multitask(root, split: str) -> list[PatchRecord]:
         raise ValueError(f"split must be one of {MT_SPLITS}, got {split!r}")
     split_dir = Path(root) / split
     if not split_dir.is_dir():
-        raise DatasetFormatError(f"{split_dir}: split folder is missing")
+        raise DatasetFormatError(split_dir, None, "split folder is missing")
     out = []
     for jp in sorted(split_dir.glob("*/json/*/*.json")):
         category, tape = jp.parents[2].name, jp.parent.name
@@ -202,7 +214,7 @@ def load_multitask(root, split: str) -> list[PatchRecord]:
         cls = _get(obj, "Class", jp, text, str)
         if cls not in CLASSES:
             raise DatasetFormatError(
-                f"{_where(jp, text, 'Class')}: unknown Class {cls!r}; expected one of {CLASSES}"
+                jp, _line(text, "Class"), f"unknown Class {cls!r}; expected one of {CLASSES}"
             )
         x, y, w, h = (
             _get(obj, k, jp, text, int) for k in ("ROI_X", "ROI_Y", "ROI_Width", "ROI_Height")
@@ -214,12 +226,13 @@ def load_multitask(root, split: str) -> list[PatchRecord]:
         full = read_mask(mask_path)
         if w <= 0 or h <= 0 or x < 0 or y < 0 or y + h > full.shape[0] or x + w > full.shape[1]:
             raise DatasetFormatError(
-                f"{_where(jp, text, 'ROI_X')}: ROI ({x}, {y}, {w}, {h}) "
-                f"does not fit the mask {mask_path} of shape {full.shape}"
+                jp,
+                _line(text, "ROI_X"),
+                f"ROI ({x}, {y}, {w}, {h}) does not fit the mask {mask_path} of shape {full.shape}",
             )
         if depth.shape != (h, w):
             raise DatasetFormatError(
-                f"{depth_path}: depth patch is {depth.shape} but {jp} gives ROI {h}x{w}"
+                depth_path, None, f"depth patch is {depth.shape} but {jp} gives ROI {h}x{w}"
             )
         is_person = int(cls != "negative")
         posture = POSTURE_CLASSES.index(cls) if cls in POSTURE_CLASSES else -1
@@ -269,15 +282,13 @@ def load_orientation(root, split: str) -> list[PatchRecord]:
         raise ValueError(f"split must be one of {tuple(OR_SPLITS)}, got {split!r}")
     split_dir = Path(root) / OR_SPLITS[split]
     if not split_dir.is_dir():
-        raise DatasetFormatError(f"{split_dir}: split folder is missing")
+        raise DatasetFormatError(split_dir, None, "split folder is missing")
     out = []
     for jp in sorted((split_dir / "json").glob("*/*.json")):
         obj, text = _read_json(jp)
         deg = _get(obj, "Degree", jp, text)
         if not (np.isfinite(deg) and 0 <= deg < 360):
-            raise DatasetFormatError(
-                f"{_where(jp, text, 'Degree')}: Degree {deg} is outside [0, 360)"
-            )
+            raise DatasetFormatError(jp, _line(text, "Degree"), f"Degree {deg} is outside [0, 360)")
         rois = []
         for key in ("ROI_x", "ROI_y"):
             r = _get(obj, key, jp, text, dict).get("small")
@@ -288,7 +299,7 @@ def load_orientation(root, split: str) -> list[PatchRecord]:
                 and 0 <= r[0] < r[1]
             ):
                 raise DatasetFormatError(
-                    f"{_where(jp, text, key)}: {key} must hold 'small': [start, stop]"
+                    jp, _line(text, key), f"{key} must hold 'small': [start, stop]"
                 )
             rois.append(r)
         (x0, x1), (y0, y1) = rois
@@ -304,8 +315,10 @@ def load_orientation(root, split: str) -> list[PatchRecord]:
             depth, mask = read_depth(dpath)[y0:y1, x0:x1], read_mask(mpath)[y0:y1, x0:x1]
         if depth.shape != (y1 - y0, x1 - x0) or mask.shape != depth.shape:
             raise DatasetFormatError(
-                f"{dpath}: patch {depth.shape} / mask {mask.shape} do not "
-                f"match the ROI {y1 - y0}x{x1 - x0} of {jp}"
+                dpath,
+                None,
+                f"patch {depth.shape} / mask {mask.shape} do not "
+                f"match the ROI {y1 - y0}x{x1 - x0} of {jp}",
             )
         out.append(
             PatchRecord(
@@ -329,6 +342,6 @@ def load_all(data_dir, split: str) -> list[PatchRecord]:
     d = Path(data_dir)
     mt, ori = d / MT_DIR, d / OR_DIR
     if not mt.is_dir() and not ori.is_dir():
-        raise DatasetFormatError(f"{d}: neither {MT_DIR}/ nor {OR_DIR}/ is there")
+        raise DatasetFormatError(d, None, f"neither {MT_DIR}/ nor {OR_DIR}/ is there")
     recs = load_multitask(mt, split) if mt.is_dir() else []
     return recs + (load_orientation(ori, split) if ori.is_dir() else [])

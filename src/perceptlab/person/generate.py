@@ -8,15 +8,13 @@ swapped in whole, so an interrupted generation never leaves half a dataset behin
 from __future__ import annotations
 
 import json
-import shutil
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from perceptlab.io import atomic_path, write_json
+from perceptlab.io import DataError, atomic_path, cached_dir, read_text, write_json
 from perceptlab.person.formats import (
     FRAMES_DIR,
     MT_DIR,
@@ -197,20 +195,23 @@ def load_frames(folder) -> list[TwinFrame]:
     frames = []
     for jp in sorted(folder.glob("*.json")):
         try:
-            meta = json.loads(jp.read_text())
+            meta = json.loads(read_text(jp, "a twin frame json"))
             persons = meta["persons"]
             T = np.asarray(meta["T_cw"], float)
+        except DataError as exc:
+            raise DatasetFormatError(exc.path, exc.line, exc.message) from None
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
             line = getattr(exc, "lineno", None)
-            raise DatasetFormatError(
-                f"{jp}{f', line {line}' if line else ''}: bad frame json ({exc})"
-            ) from exc
+            raise DatasetFormatError(jp, line, f"bad frame json ({exc})") from exc
+        if T.shape != (4, 4) or not np.isfinite(T).all():
+            raise DatasetFormatError(jp, None, f"T_cw must be a finite 4x4 matrix, got {T.shape}")
         depth = read_depth(jp.with_name(jp.stem + "_Depth.png")).astype(np.float32) / 1000
         inst = read_depth(jp.with_name(jp.stem + "_Instances.png")).astype(np.int32)
         if depth.shape != (KINECT2.height, KINECT2.width) or inst.shape != depth.shape:
             raise DatasetFormatError(
-                f"{jp}: frame images must be {KINECT2.width}x"
-                f"{KINECT2.height}, got {depth.shape[::-1]}"
+                jp,
+                None,
+                f"frame images must be {KINECT2.width}x{KINECT2.height}, got {depth.shape[::-1]}",
             )
         frames.append(TwinFrame(depth, inst, persons, T))
     return frames
@@ -222,29 +223,12 @@ def ensure_twin(data_dir, cfg: TwinConfig, progress: bool = True) -> bool:
     Returns True when it (re)generated. The old folder is replaced only once the new
     twin is complete.
     """
-    data_dir = Path(data_dir)
-    stamp = data_dir / "twin_config.json"
-    want = asdict(cfg)
-    if stamp.exists():
-        try:
-            if json.loads(stamp.read_text()) == want:
-                return False
-        except json.JSONDecodeError:
-            pass
-    data_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{data_dir.name}.", dir=data_dir.parent))
-    try:
-        write_twin(tmp, cfg, progress=progress)
-        write_json(tmp / "twin_config.json", want)
-        old = data_dir.with_name(f".{data_dir.name}.old")
-        if data_dir.exists():
-            shutil.rmtree(old, ignore_errors=True)
-            data_dir.rename(old)
-        tmp.rename(data_dir)
-        shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return True
+    return cached_dir(
+        data_dir,
+        asdict(cfg),
+        lambda tmp: write_twin(tmp, cfg, progress=progress),
+        stamp="twin_config.json",
+    )
 
 
 def splits_present(data_dir) -> dict[str, bool]:

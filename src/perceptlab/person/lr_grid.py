@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from perceptlab.io import write_json
+from perceptlab.io import DataError, discard_cache, read_text, write_json
 from perceptlab.person.evaluation import rank_sum_epoch
 from perceptlab.person.training import TrainConfig, TrainResult, split_metrics, train_person_net
 
@@ -110,6 +110,21 @@ class GridSearch:
         return self.result.config.lr
 
 
+def _read_point(summary: Path) -> dict | None:
+    """A pruned point's metrics ``{"val": {...}, "test": {...}}`` from its json, or None when
+    the file is unreadable (deleted with a warning; the point is then trained again)."""
+    try:
+        point = json.loads(read_text(summary))
+        if not (
+            isinstance(point, dict) and all(isinstance(point.get(k), dict) for k in ("val", "test"))
+        ):
+            raise ValueError("expected {'val': {...}, 'test': {...}}")
+    except (DataError, ValueError) as exc:
+        discard_cache(summary, exc)
+        return None
+    return point
+
+
 def search_lr(
     cfg: TrainConfig, data: dict, grid, *, checkpoint_root=None, device="cpu", prune: bool = False
 ) -> GridSearch:
@@ -133,8 +148,10 @@ def search_lr(
         configs[key] = run
         summary = root / f"{run.key()}.point.json" if root is not None else None
         if summary is not None and summary.exists() and not (root / run.key()).exists():
-            points[key] = json.loads(summary.read_text())  # a pruned loser
-            continue
+            point = _read_point(summary)  # a pruned loser
+            if point is not None:
+                points[key] = point
+                continue
         runs[key] = _train(run, data, root, device)
         points[key] = {
             "val": dict(runs[key].val),
