@@ -9,11 +9,10 @@ so a failure leaves the committed stubs untouched.
 from __future__ import annotations
 
 import importlib
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
+from perceptlab.io import cached_dir
 from perceptlab.notebook import repo_root
 
 PACKAGES = ("fidelity", "camera_pose", "person", "warehouse", "pedestrians")
@@ -28,17 +27,7 @@ def regenerate(package: str, root: Path | None = None, seed: int = 0) -> Path | 
             return None
         raise
     target = (root or repo_root() / "data_stubs") / package
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{package}.", dir=target.parent))
-    try:
-        mod.write_stubs(tmp, seed=seed)
-        old = target.with_name(f".{package}.old")
-        if target.exists():
-            target.rename(old)
-        tmp.rename(target)
-        shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    cached_dir(target, None, lambda tmp: mod.write_stubs(tmp, seed=seed))  # always rebuilt
     return target
 
 
