@@ -30,7 +30,15 @@ OPTIMIZERS = ("adam", "sgd")
 
 def check_grid(grid, name: str = "lr_grid") -> dict[str, tuple[float, ...]]:
     """Validate a grid ``{optimizer: [lr, ...]}`` (or the string "paper"); the error names
-    the parameter ``name``. Returns it with tuples of floats, optimizers in given order."""
+    the parameter ``name``; a string holding a JSON object is parsed first. Returns it with
+    tuples of floats, optimizers in given order."""
+    if isinstance(grid, str) and grid.strip().startswith("{"):
+        try:  # papermill -p passes a dict as its JSON text
+            grid = json.loads(grid)
+        except json.JSONDecodeError as exc:
+            raise ValueError(
+                f"parameter {name!r}: invalid JSON grid {grid!r} ({exc.msg})"
+            ) from None
     if isinstance(grid, str):
         if grid != "paper":
             raise ValueError(
