@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from perceptlab.io import save_with, write_json
+from perceptlab.io import ensure_dir, save_with, write_json
 from perceptlab.seeding import resolve_device, seed_everything
 
 PROFILES = ("tiny", "full", "real")
@@ -56,9 +56,36 @@ def check_range(name: str, value: Any, lo=None, hi=None, integer: bool = False) 
     return value
 
 
+def _like_defaults(name: str, value: str, defaults: list) -> Any:
+    """A string ``value`` for a knob whose profile defaults are all lists (``papermill -p``
+    passes ``a,b`` as one string): split on commas, items typed like the defaults' items."""
+    items = [v.strip() for v in value.split(",") if v.strip()]
+    examples = [x for d in defaults for x in d]
+    for kind in (int, float):
+        if examples and all(isinstance(x, kind) and not isinstance(x, bool) for x in examples):
+            try:
+                return [kind(v) for v in items]
+            except ValueError:
+                raise ValueError(
+                    f"parameter {name!r} is a list of {kind.__name__}, got {value!r}"
+                ) from None
+    return items
+
+
 def pick(name: str, value: Any, profile: str, **by_profile: Any) -> Any:
-    """``value`` if set, else the default of ``profile`` (``real`` falls back to ``full``)."""
+    """``value`` if set, else the default of ``profile`` (``real`` falls back to ``full``).
+
+    A string given for a knob whose every profile default is a list (as ``papermill -p``
+    passes ``SVR,GP``) becomes the list of its comma-separated items, not its characters.
+    """
     if value is not None:
+        defaults = [v for v in by_profile.values() if v is not None]
+        if (
+            isinstance(value, str)
+            and defaults
+            and all(isinstance(d, list | tuple) for d in defaults)
+        ):
+            return _like_defaults(name, value, defaults)
         return value
     if profile in by_profile:
         return by_profile[profile]
@@ -198,8 +225,11 @@ def start(
     data_dir = Path(data_dir).expanduser()
     if profile == "real" and not data_dir.exists():
         raise FileNotFoundError(f"parameter 'data_dir': {data_dir} does not exist")
+    if data_dir.exists() and not data_dir.is_dir():
+        raise NotADirectoryError(f"parameter 'data_dir': {data_dir} is a file, not a folder")
     output_dir = Path(output_dir) if output_dir is not None else root / "results" / notebook
-    output_dir.mkdir(parents=True, exist_ok=True)
+    ensure_dir(output_dir.expanduser(), "parameter 'output_dir':")
+    output_dir = output_dir.expanduser()
     rng = seed_everything(int(seed))
     run = NotebookRun(
         notebook,
