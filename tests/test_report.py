@@ -36,7 +36,7 @@ def test_report_sections_tables_and_claims(tmp_path):
 def test_report_names_a_broken_metrics_file(tmp_path):
     (tmp_path / "03_c").mkdir()
     (tmp_path / "03_c" / "metrics.json").write_text('{"notebook": "03_c",\n "table": [}')
-    with pytest.raises(ValueError, match=r"03_c/metrics.json: line 2"):
+    with pytest.raises(ValueError, match=r"03_c/metrics.json:2: invalid JSON"):
         load_results(tmp_path)
 
 

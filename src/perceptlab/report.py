@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from perceptlab.io import write_text
+from perceptlab.io import DataError, read_json, write_text
 from perceptlab.notebook import repo_root
 
 MARK = {True: "reproduced", False: "not reproduced", None: "not testable here"}
@@ -37,13 +37,12 @@ def load_results(results_dir: Path) -> list[dict]:
     """
     records = []
     for path in sorted(results_dir.glob("*/metrics.json")):
-        try:
-            rec = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: line {exc.lineno}: not valid JSON ({exc.msg})") from exc
+        rec = read_json(path, "a notebook's metrics.json")  # DataError path:line: on bad JSON
+        if not isinstance(rec, dict):
+            raise DataError(path, 1, f"expected a JSON object, got {type(rec).__name__}")
         for key in ("notebook", "table"):
             if key not in rec:
-                raise ValueError(f"{path}: lacks the key {key!r} of the notebook contract")
+                raise DataError(path, None, f"lacks the key {key!r} of the notebook contract")
         records.append(rec)
     return records
 
@@ -118,7 +117,7 @@ def render_report(records: list[dict], bench: dict | None = None) -> str:
 def write_report(results_dir: Path | None = None) -> Path:
     results_dir = Path(results_dir or repo_root() / "results")
     bench_path = results_dir / "bench.json"
-    bench = json.loads(bench_path.read_text()) if bench_path.exists() else None
+    bench = read_json(bench_path) if bench_path.exists() else None
     if bench:
         bench = {k: v for k, v in bench.items() if k != "results"} | {
             "results": {
