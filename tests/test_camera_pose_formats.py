@@ -110,7 +110,7 @@ def test_panoptic_known_pose_and_conversion(tmp_path):
 @pytest.mark.parametrize("field", ["name", "panel", "node", "K", "distCoef", "R", "t"])
 def test_panoptic_missing_field_names_file_and_line(tmp_path, field):
     cams = [_camera("01_01", np.eye(3), [0, 0, 1]), _camera("01_02", np.eye(3), [1, 0, 1])]
-    path = write_panoptic_calibration(tmp_path / "calibration_s.json", cams, 64, 64)
+    path = write_panoptic_calibration(tmp_path / "calibration_s.json", cams, 640, 480)
     data = json.loads(path.read_text())
     del data["cameras"][1][field]
     path.write_text(json.dumps(data, indent=1))
@@ -134,7 +134,7 @@ def test_panoptic_bad_json_and_bad_rotation(tmp_path):
         read_panoptic_calibration(path)
     cams = [_camera("01_01", np.eye(3), [0, 0, 1])]
     cams[0].R = 2 * np.eye(3)
-    write_panoptic_calibration(path, cams, 64, 64)
+    write_panoptic_calibration(path, cams, 640, 480)
     with pytest.raises(FormatError, match="not a rotation"):
         read_panoptic_calibration(path)
 

@@ -41,6 +41,8 @@ class FormatError(DataError):
 # A rotation must be orthonormal to this tolerance (``|R R^T - I|`` elementwise); real
 # Panoptic calibrations are within about 1e-10, a 6-digit text round trip within 1e-6.
 ROTATION_TOL = 1e-6
+# OpenCV's distortion models: k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]] (Panoptic: 5)
+DIST_COEF_SIZES = (4, 5, 8, 12, 14)
 
 
 @dataclass
@@ -196,7 +198,9 @@ def read_panoptic_calibration(path) -> list[PanopticCamera]:
 
     Rejected, at the line of the camera: a missing field, a non-numeric or non-finite value,
     a bad shape, an ``R`` that is not a rotation, a ``K`` without positive focal lengths (see
-    :func:`check_camera`), a non-integer panel or node, and a name used by an earlier camera.
+    :func:`check_camera`), a ``distCoef`` of a length OpenCV has no model for, a
+    ``resolution`` that is not two positive integers or leaves the principal point outside,
+    a non-integer panel or node, and a name used by an earlier camera.
     """
     path = Path(path)
     if not path.is_file():
@@ -256,6 +260,27 @@ def read_panoptic_calibration(path) -> list[PanopticCamera]:
                 raise FormatError(path, line, f"{where}: {f} must be an integer, got {v!r}")
             panel_node.append(int(v))
         check_camera(path, line, str(c["name"]), K, R, t, d)
+        if d.size not in DIST_COEF_SIZES:
+            raise FormatError(
+                path,
+                line,
+                f"{where}: distCoef must hold one of {DIST_COEF_SIZES} values, got {d.size}",
+            )
+        if "resolution" in c:
+            res = c["resolution"]
+            ok = isinstance(res, list) and len(res) == 2
+            ok = ok and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in res)
+            if not ok:
+                raise FormatError(
+                    path, line, f"{where}: resolution must be [width, height] > 0, got {res!r}"
+                )
+            if not (0 <= K[0, 2] < res[0] and 0 <= K[1, 2] < res[1]):
+                raise FormatError(
+                    path,
+                    line,
+                    f"{where}: principal point ({K[0, 2]}, {K[1, 2]}) is outside the "
+                    f"{res[0]}x{res[1]} image",
+                )
         name = str(c["name"])
         if name in first_line:
             raise FormatError(
