@@ -44,15 +44,22 @@ def execute_notebook(name: str, out_dir: Path, **parameters) -> dict:
 
 
 @pytest.fixture(scope="session")
-def notebook_metrics(tmp_path_factory):
-    cache: dict[str, dict] = {}
+def notebook_run(tmp_path_factory):
+    """``run(name) -> (metrics, out_dir)``: each notebook executed once per session."""
+    cache: dict[str, tuple[dict, Path]] = {}
 
-    def run(name: str) -> dict:
+    def run(name: str) -> tuple[dict, Path]:
         if name not in cache:
-            cache[name] = execute_notebook(name, tmp_path_factory.mktemp(name))
+            out = tmp_path_factory.mktemp(name)
+            cache[name] = (execute_notebook(name, out), out)
         return cache[name]
 
     return run
+
+
+@pytest.fixture(scope="session")
+def notebook_metrics(notebook_run):
+    return lambda name: notebook_run(name)[0]
 
 
 @pytest.fixture(scope="module")

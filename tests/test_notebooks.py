@@ -68,3 +68,20 @@ def test_notebook_runs_on_tiny_and_writes_metrics(name, notebook_metrics):
     assert m["table"], f"{name}: the final table is empty"
     for row in m["table"]:
         assert {"quantity", "paper", "ours", "note"} <= set(row)
+
+
+@pytest.mark.notebook
+@pytest.mark.parametrize("name", NAMES)
+def test_executed_notebook_shows_every_figure_it_saved(name, notebook_run):
+    """A library module that chose a non-interactive backend hid every figure from the
+    executed notebook (and from JupyterLab) while the PNG files were still written."""
+    _, out = notebook_run(name)
+    saved = sorted(p.name for p in out.rglob("*.png"))
+    nb = json.loads((out / f"{name}.ipynb").read_text())
+    shown = sum(
+        "image/png" in o.get("data", {})
+        for c in nb["cells"]
+        if c["cell_type"] == "code"
+        for o in c.get("outputs", [])
+    )
+    assert shown >= len(saved), f"{name}: saved {len(saved)} figures {saved}, shows {shown}"
