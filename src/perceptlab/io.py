@@ -74,6 +74,11 @@ def _rebuild_data_error(cls, path, line, message, key):
     return cls(path, line, message, key=key)
 
 
+class MissingFileError(DataError, FileNotFoundError):
+    """A required input file (or folder) that is not there: a :class:`DataError` that is
+    also a FileNotFoundError, so callers that caught the latter keep working."""
+
+
 def ensure_dir(path: str | os.PathLike, what: str = "folder") -> Path:
     """Create the folder ``path`` (and its parents); a file in the way is a clear error.
 
@@ -280,7 +285,7 @@ def read_text(path: str | os.PathLike, what: str = "") -> str:
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        raise DataError(path, None, f"file not found{want}") from None
+        raise MissingFileError(path, None, f"file not found{want}") from None
     except IsADirectoryError:
         raise DataError(path, None, f"is a folder, expected a text file{want}") from None
     except OSError as exc:
@@ -394,6 +399,7 @@ def cached_dir(
     *,
     stamp: str = "cache_key.json",
     check: Callable[[Path], Any] | None = None,
+    force: bool = False,
 ) -> bool:
     """A folder built by ``build(tmp)`` and reused while its ``key`` is unchanged.
 
@@ -402,7 +408,7 @@ def cached_dir(
     not False; otherwise ``build`` writes a fresh folder into an empty temporary sibling
     ``.<name>.build-<pid>-<random>``, the stamp is added, everything is synced, and the new
     folder replaces the old one by rename (the old one stays intact until the new one is
-    complete). ``key=None`` always rebuilds (a folder that is regenerated on demand).
+    complete). ``key=None`` or ``force`` always rebuilds (a folder regenerated on demand).
 
     An unreadable stamp, or a failing ``check``, is a corrupt entry: one :class:`CacheWarning`
     naming it, then a rebuild. Concurrent callers on one path are serialized by a lock file
@@ -420,7 +426,7 @@ def cached_dir(
         for p in path.parent.glob(f".{glob.escape(path.name)}{BUILD_MARK}*"):
             shutil.rmtree(p, ignore_errors=True)  # the lock is ours: no live build there
         shutil.rmtree(old, ignore_errors=True)
-        if key is not None and path.is_dir() and (path / stamp).exists():
+        if key is not None and not force and path.is_dir() and (path / stamp).exists():
             try:
                 stored = json.loads(read_text(path / stamp))
             except (DataError, ValueError) as exc:
