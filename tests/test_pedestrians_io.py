@@ -55,9 +55,11 @@ def test_untracked_people_are_linked_by_nearest_centroid(tmp_path):
     "mutate, message",
     [
         (lambda v: v[:-3], "has 51 values, expected 54"),
-        (lambda v: v + [0.0] * 21, "has 75 values"),
+        (lambda v: v + [0.0] * 22, "has 76 values"),
         (lambda v: v[:5] + ["NaN"] + v[6:], "NaN"),
-        (lambda v: v[:5] + [-0.5] + v[6:], "negative confidence"),
+        (lambda v: v[:5] + [-0.5] + v[6:], "confidence -0.5, outside [0, 1]"),
+        (lambda v: v[:5] + [1.5] + v[6:], "confidence 1.5, outside [0, 1]"),
+        (lambda v: v + [0.0] * 21, "is BODY_25 but people[0] is COCO-18"),
         (lambda v: v[:4] + [None] + v[5:], "not a number"),
     ],
 )
@@ -76,16 +78,19 @@ def test_loader_rejects_bad_person_naming_file_and_line(tmp_path, mutate, messag
     with pytest.raises(ValueError) as err:
         read_frame(path)
     msg = str(err.value)
-    assert str(path) in msg and "line 3" in msg and "people[1]" in msg and message in msg
+    assert f"{path}:3:" in msg and "people[1]" in msg and message in msg
 
 
 def test_loader_rejects_broken_json_and_missing_people(tmp_path):
     bad = tmp_path / "a_keypoints.json"
     bad.write_text('{"version":1.3,"people":[\n{"person_id":[-1],\n')
-    with pytest.raises(ValueError, match=r"a_keypoints.json: line \d+: not valid JSON"):
+    with pytest.raises(ValueError, match=r"a_keypoints.json:\d+: not valid JSON"):
+        read_frame(bad)
+    bad.write_bytes(b"\xff\xfe{")
+    with pytest.raises(ValueError, match=r"a_keypoints.json:1: not UTF-8"):
         read_frame(bad)
     bad.write_text('{"version": 1.3}')
-    with pytest.raises(ValueError, match="a_keypoints.json: line 1: no 'people' list"):
+    with pytest.raises(ValueError, match="a_keypoints.json:1: no 'people' list"):
         read_frame(bad)
     with pytest.raises(ValueError, match="no \\*_keypoints.json"):
         read_clip(tmp_path / "empty")
@@ -114,7 +119,7 @@ def test_dataset_round_trip_and_bad_index(tmp_path):
     idx = json.loads((tmp_path / "dataset.json").read_text())
     idx["clips"][0]["split"] = "test"
     (tmp_path / "dataset.json").write_text(json.dumps(idx))
-    with pytest.raises(ValueError, match=r"dataset.json: clips\[0\]: split must be one of"):
+    with pytest.raises(ValueError, match=r"dataset.json:\d+: clips\[0\]: split must be one of"):
         load_dataset(tmp_path)
     idx["clips"][0]["split"] = "train"
     idx["clips"][0]["people"] = {"0": "dancing"}

@@ -18,6 +18,7 @@ import numpy as np
 
 from perceptlab.geometry import look_at, se3_inverse
 from perceptlab.pedestrians.motion import ACTIONS, ActionStyle, action_pose, travel_speed
+from perceptlab.pedestrians.tracking import COCO_SIGMAS
 from perceptlab.sim.body import OPENPOSE18, body_joints, keypoints
 from perceptlab.sim.camera import PinholeCamera
 
@@ -38,31 +39,9 @@ _FACE_VISIBLE_DOT = {
 }
 
 
-# COCO keypoint-similarity constants (per-keypoint spread of human annotations, Lin et al.
-# 2014) in OpenPose-18 order, the neck taking the shoulders' value: face points are found
-# about three times more precisely than hips, and the twin's detector errs the same way.
-_COCO_SIGMAS = np.array(
-    [
-        0.026,
-        0.079,
-        0.079,
-        0.072,
-        0.062,
-        0.079,
-        0.072,
-        0.062,
-        0.107,
-        0.087,
-        0.089,
-        0.107,
-        0.087,
-        0.089,
-        0.025,
-        0.025,
-        0.035,
-        0.035,
-    ]
-)
+# the detector errs like COCO's annotators: face points about three times more precisely
+# than hips (per-keypoint spreads of the keypoint similarity, Lin et al. 2014)
+_COCO_SIGMAS = COCO_SIGMAS
 
 
 @dataclass(frozen=True)
@@ -167,6 +146,8 @@ def simulate(
     noise: DetectorNoise = DetectorNoise(),
     image_size=IMAGE_SIZE,
     hfov_deg: float = HFOV_DEG,
+    fixed_headings=None,
+    fixed_centres=None,
 ) -> Capture:
     """One clip of ``len(actions)`` people (one action each) seen by one camera.
 
@@ -174,6 +155,8 @@ def simulate(
     random headings; moving people's paths are centred on their start so they cross the
     view. The camera stands ``distance`` m away (drawn uniformly, widened so the longest
     path fits), at 0.8-2.5 m height, from any azimuth, looking at the group.
+    ``fixed_headings`` (rad) and ``fixed_centres`` ((x, y) m, the middle of each path)
+    fix those per person instead of drawing them (:func:`crossing_scene` uses it).
     """
     for a in actions:
         if a not in ACTIONS:
@@ -183,11 +166,15 @@ def simulate(
     cam = PinholeCamera.from_fov(image_size[0], image_size[1], hfov_deg)
     duration = n_frames / fps
     styles, starts, headings = [], [], []
-    for a in actions:
+    for i, a in enumerate(actions):
         st = ActionStyle.sample(a, rng)
         heading = rng.uniform(0, 2 * np.pi)
         r, th = spread * np.sqrt(rng.random()), rng.uniform(0, 2 * np.pi)
         centre = np.array([r * np.cos(th), r * np.sin(th)]) + rng.normal(0, 0.3, 2)
+        if fixed_headings is not None:
+            heading = float(fixed_headings[i])
+        if fixed_centres is not None:
+            centre = np.asarray(fixed_centres[i], float)
         half = 0.5 * travel_speed(st) * duration
         starts.append(centre - half * np.array([np.cos(heading), np.sin(heading)]))
         styles.append(st)
@@ -220,4 +207,33 @@ def simulate(
         cen,
         [s.shape.height for s in styles],
         fps,
+    )
+
+
+def crossing_scene(
+    rng: np.random.Generator,
+    n_frames: int,
+    n_people: int = 2,
+    gait: str = "walking",
+    noise: DetectorNoise = DetectorNoise(),
+) -> Capture:
+    """People whose paths cross in the middle of the clip: ``n_people`` doing ``gait``
+    along headings spread evenly over a half turn (two people: head-on), each path
+    centred within 0.4 m of the origin, so in the image they meet and pass each other
+    (the hard case of a tracker)."""
+    if n_people < 2:
+        raise ValueError(f"a crossing needs at least 2 people, got {n_people}")
+    base = rng.uniform(0, 2 * np.pi)
+    step = np.pi if n_people == 2 else np.pi / n_people
+    headings = [base + k * step for k in range(n_people)]
+    centres = rng.uniform(-0.4, 0.4, size=(n_people, 2))
+    return simulate(
+        [gait] * n_people,
+        rng,
+        n_frames,
+        spread=1.0,
+        distance=(3.0, 6.0),
+        noise=noise,
+        fixed_headings=headings,
+        fixed_centres=centres,
     )
