@@ -53,3 +53,12 @@ def test_edge_importance_learns_and_bad_input_is_named():
         m(torch.randn(4, 3, 12, 18))
     with pytest.raises(ValueError, match="17 joints"):
         m(torch.randn(4, 3, 12, 17, 1))
+
+
+def test_layout_option_selects_the_graph():
+    from perceptlab.pedestrians.graph import partitions
+
+    ref = STGCN.tiny(6, layout="openpose-reference")
+    torch.testing.assert_close(ref.A, torch.as_tensor(partitions("openpose-reference")).float())
+    assert not torch.equal(ref.A, STGCN.tiny(6).A)
+    assert ref(torch.randn(2, 3, 8, 18, 1)).shape == (2, 6)

@@ -7,6 +7,18 @@ K = 3 subsets by their hop distance to the centre: the root subset (as far as w:
 itself), the centripetal subset (closer to the centre) and the centrifugal subset
 (farther away). Each subset's adjacency is normalised by the neighbourhood size of its
 root, so a graph convolution averages rather than sums.
+
+Two layouts (``layout`` of :func:`partitions` and of ST-GCN):
+
+- ``"yan"`` (the default): the graph and rule as Yan et al. describe them — the hips hang
+  on the neck, (1, 8) and (1, 11), hop distances are exact; the subsets hold 18 / 17 / 17
+  non-zeros.
+- ``"openpose-reference"``: the reference code's ``Graph(layout='openpose',
+  strategy='spatial')`` (yysijie/st-gcn, ``net/utils/graph.py``): the hips hang on the
+  shoulders, (2, 8) and (5, 11), and hop distances are computed with ``max_hop = 1``, so
+  every joint two or more hops from the neck is at distance infinity; two such
+  neighbours then count as "equally far" and fall in the root subset (the reference's
+  subset 1 is root-hop-1 plus closer-to-the-neck), which gives 18 / 25 / 9 non-zeros.
 """
 
 from __future__ import annotations
@@ -39,6 +51,13 @@ EDGES = (
     (15, 17),
 )
 SUBSETS = ("root", "centripetal", "centrifugal")
+# yysijie/st-gcn's openpose layout: the same limbs except the hips, which hang on the
+# shoulders (2, 8) and (5, 11) instead of the neck
+REFERENCE_EDGES = tuple(
+    (a, b) if (a, b) not in ((1, 8), (1, 11)) else {(1, 8): (2, 8), (1, 11): (5, 11)}[(a, b)]
+    for a, b in EDGES
+)
+LAYOUTS = ("yan", "openpose-reference")
 
 
 def adjacency(edges=EDGES, n: int = NUM_NODES) -> np.ndarray:
@@ -83,6 +102,47 @@ def spatial_partitions(edges=EDGES, n: int = NUM_NODES, center: int = CENTER) ->
             k = 0 if hop[v] == hop[w] else (1 if hop[v] < hop[w] else 2)
             out[k, v, w] = 1.0
     return out / hood.sum(0)[None, None, :]
+
+
+def reference_partitions(
+    edges=REFERENCE_EDGES, n: int = NUM_NODES, center: int = CENTER, max_hop: int = 1
+) -> np.ndarray:
+    """The reference code's spatial partitions (3, n, n), rule for rule.
+
+    Hop distances are BFS distances truncated at ``max_hop`` (beyond: inf); the adjacency
+    of every pair within ``max_hop`` (self-loops included) is column-normalised. Subset 0
+    is the root itself (hop 0); for a neighbour j of root i, subset 1 takes j when it is
+    as far from the centre as i (inf == inf included) or farther (the reference's
+    ``a_root + a_close``), subset 2 when it is nearer (``a_further``). Note the order:
+    subset 1 here is centrifugal, where :func:`spatial_partitions` puts centripetal.
+    """
+    A = adjacency(edges, n)
+    hop = np.full((n, n), np.inf)
+    for s in range(n):
+        d = hop_distance(A, s)
+        hop[s] = np.where(d <= max_hop, d, np.inf)
+    hood = (hop <= max_hop).astype(float)
+    norm = hood / hood.sum(0)[None, :]
+    out = np.zeros((3, n, n))
+    for i in range(n):  # root
+        for j in range(n):  # neighbour
+            if hop[j, i] == 0:
+                out[0, j, i] = norm[j, i]
+            elif hop[j, i] == 1:
+                if hop[j, center] >= hop[i, center]:  # inf >= inf: "as far", the root part
+                    out[1, j, i] = norm[j, i]
+                else:
+                    out[2, j, i] = norm[j, i]
+    return out
+
+
+def partitions(layout: str = "yan") -> np.ndarray:
+    """The spatial partitions (3, 18, 18) of ``layout`` ("yan" or "openpose-reference")."""
+    if layout == "yan":
+        return spatial_partitions()
+    if layout == "openpose-reference":
+        return reference_partitions()
+    raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
 
 
 def node_names() -> tuple[str, ...]:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from perceptlab.pedestrians.graph import spatial_partitions
+from perceptlab.pedestrians.graph import partitions
 
 FULL_CHANNELS = (64, 64, 64, 64, 128, 128, 128, 256, 256, 256)
 FULL_STRIDES = (1, 1, 1, 1, 2, 1, 1, 2, 1, 1)
@@ -89,7 +89,8 @@ class STGCN(nn.Module):
     ``channels``/``strides`` give the block stack (default: the ten blocks 64, 64, 64, 64,
     128 (stride 2), 128, 128, 256 (stride 2), 256, 256); the first block has no residual.
     ``edge_importance`` adds a learnable (K, V, V) mask per block, multiplied onto the
-    normalised adjacency. Input batch norm runs per joint and channel (shared by people,
+    normalised adjacency. ``layout`` picks the graph when ``A`` is None: "yan" (the
+    paper's) or "openpose-reference" (yysijie/st-gcn's, see :mod:`.graph`). Input batch norm runs per joint and channel (shared by people,
     so M may differ between training and inference).
     """
 
@@ -103,11 +104,12 @@ class STGCN(nn.Module):
         temporal_kernel: int = 9,
         dropout: float = 0.5,
         edge_importance: bool = True,
+        layout: str = "yan",
     ):
         super().__init__()
         if len(channels) != len(strides):
             raise ValueError(f"channels ({len(channels)}) and strides ({len(strides)}) differ")
-        A = torch.as_tensor(spatial_partitions() if A is None else A, dtype=torch.float32)
+        A = torch.as_tensor(partitions(layout) if A is None else A, dtype=torch.float32)
         self.register_buffer("A", A)
         k, v = A.shape[0], A.shape[1]
         self.data_bn = nn.BatchNorm1d(in_channels * v)
