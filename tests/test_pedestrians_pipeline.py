@@ -33,10 +33,12 @@ def test_records_have_id_action_head_and_distances(models):
     for r in recs:
         assert r["action"] in ACTIONS and 0 < r["action_score"] <= 1
         assert sorted(d["to"] for d in r["distances"]) == sorted({10, 11, 12, 13} - {r["id"]})
-        assert all(
-            d["text"].startswith(f"Distance between Person ID {r['id']} and Person ")
-            for d in r["distances"]
-        )
+        for d in r["distances"]:  # Figure 5.9's sentence quotes the image-plane distance
+            plane = "unknown" if d["image_plane_m"] is None else f"{d['image_plane_m']:.2f}m"
+            assert (
+                d["text"] == f"Distance between Person ID {r['id']} and Person {d['to']} is {plane}"
+            )
+            assert d["metric_m"] is None or d["metric_m"] > 0
         assert r["head_direction"] is None or {"yaw_deg", "pitch_deg", "roll_deg"} <= set(
             r["head_direction"]
         )

@@ -85,7 +85,9 @@ def run_pipeline(
     forward pass each; ``holistic`` instead feeds the P skeletons as one sample (M = P),
     the thesis's use, which gives every pedestrian the scene's label. Head direction: PnP
     on the last frame (None where the face is not seen, see :mod:`.headpose`).
-    Distances: image-plane and metric estimates to every other pedestrian (last frame).
+    Distances to every other pedestrian (last frame): ``text`` quotes the image-plane
+    centroid distance as the thesis's Figure 5.9 does; ``metric_m`` is the 3D estimate
+    from the torso-length prior, an extra field.
     Zero pedestrians give [], one gives a record with no distances.
     """
     kp = np.asarray(frame_keypoints, float)
@@ -116,16 +118,15 @@ def run_pipeline(
             if p not in (d["i"], d["j"]):
                 continue
             other = ids[d["j"] if d["i"] == p else d["i"]]
-            metres = d["metric_m"]
+            plane, metres = d["image_plane_m"], d["metric_m"]
             dists.append(
                 {
                     "to": other,
+                    "image_plane_m": None if not np.isfinite(plane) else round(plane, 2),
                     "metric_m": None if not np.isfinite(metres) else round(metres, 2),
-                    "image_plane_m": None
-                    if not np.isfinite(d["image_plane_m"])
-                    else round(d["image_plane_m"], 2),
+                    # the thesis's sentence quotes its image-plane centroid distance
                     "text": f"Distance between Person ID {ids[p]} and Person {other} is "
-                    + (f"{metres:.2f}m" if np.isfinite(metres) else "unknown"),
+                    + (f"{plane:.2f}m" if np.isfinite(plane) else "unknown"),
                 }
             )
         k = int(probs[p].argmax())

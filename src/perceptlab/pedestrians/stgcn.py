@@ -90,8 +90,9 @@ class STGCN(nn.Module):
     128 (stride 2), 128, 128, 256 (stride 2), 256, 256); the first block has no residual.
     ``edge_importance`` adds a learnable (K, V, V) mask per block, multiplied onto the
     normalised adjacency. ``layout`` picks the graph when ``A`` is None: "yan" (the
-    paper's) or "openpose-reference" (yysijie/st-gcn's, see :mod:`.graph`). Input batch norm runs per joint and channel (shared by people,
-    so M may differ between training and inference).
+    paper's) or "openpose-reference" (yysijie/st-gcn's, see :mod:`.graph`). Input batch
+    norm runs per joint and channel (shared by people, so M may differ between training
+    and inference).
     """
 
     def __init__(
