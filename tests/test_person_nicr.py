@@ -183,3 +183,87 @@ def test_orientation_mask_mismatch_and_bad_roi(tmp_path):
     jp.write_text(json.dumps(obj, indent=2))
     with pytest.raises(nicr.DatasetFormatError, match=rf"{jp.name}, line 2: 'Degree' has the"):
         nicr.load_orientation(tmp_path, "train")
+
+
+from perceptlab.person.realdata import real_nicr_dir  # noqa: E402
+
+# <repo>/../shared/real_data/nicr (PERCEPTLAB_REAL_DATA overrides the real_data folder)
+REAL_NICR = real_nicr_dir() or __import__("pathlib").Path("/nonexistent")
+
+
+@pytest.mark.parametrize("keys", [("Degree", "ROI_x", "ROI_y"), ("degree", "roi_x", "roi_y")])
+def test_orientation_key_spellings(tmp_path, keys):
+    jp = _or(tmp_path, 123.0)
+    obj = json.loads(jp.read_text())
+    obj = {new: obj[old] for old, new in zip(("Degree", "ROI_x", "ROI_y"), keys)}
+    jp.write_text(json.dumps(obj))
+    (rec,) = nicr.load_orientation(tmp_path, "train")
+    assert rec.orientation_deg == pytest.approx(123.0) and rec.depth_mm.shape == (5, 3)
+
+
+def test_orientation_both_spellings_is_an_error(tmp_path):
+    jp = _or(tmp_path)
+    obj = json.loads(jp.read_text())
+    obj["degree"] = 10.0
+    jp.write_text(json.dumps(obj))
+    with pytest.raises(nicr.DatasetFormatError, match="both 'Degree' and 'degree'") as e:
+        nicr.load_orientation(tmp_path, "train")
+    assert str(jp) in str(e.value)
+
+
+def test_orientation_missing_key_names_both_spellings(tmp_path):
+    jp = _or(tmp_path)
+    obj = json.loads(jp.read_text())
+    del obj["ROI_y"]
+    jp.write_text(json.dumps(obj))
+    with pytest.raises(nicr.DatasetFormatError, match="'ROI_y' \\(or 'roi_y'\\)"):
+        nicr.load_orientation(tmp_path, "train")
+
+
+def test_multitask_lowercase_keys(tmp_path):
+    depth, _, jp, _ = _mt(tmp_path, "squatting")
+    obj = json.loads(jp.read_text())
+    for k in ("Class", "ROI_Width", "ROI_Height"):
+        obj[k.lower()] = obj.pop(k)
+    jp.write_text(json.dumps(obj))
+    (rec,) = nicr.load_multitask(tmp_path, "train")
+    assert rec.posture == 1 and np.array_equal(rec.depth_mm, depth)
+
+
+@pytest.mark.skipif(not REAL_NICR.is_dir(), reason="../shared/real_data/nicr is absent")
+def test_real_orientation_samples(tmp_path):
+    # the released layout without a split folder: link it in as the training split
+    (tmp_path / "training").symlink_to(REAL_NICR / "orientation", target_is_directory=True)
+    recs = nicr.load_orientation(tmp_path, "train")
+    assert len(recs) == 3
+    by_name = {__import__("pathlib").Path(r.path).name: r for r in recs}
+    first = by_name["p0-jacke-Kinect4-169-Take1_Depth.pgm"]
+    assert first.orientation_deg == pytest.approx(109.0) and first.person_id == "p0"
+    assert first.depth_mm.shape == (184, 64) and first.mask.shape == (184, 64)
+    for r in recs:
+        assert r.depth_mm.dtype == np.uint16 and 0.2 < r.mask.mean() < 0.9
+        assert 3000 < np.median(r.depth_mm[r.mask & (r.depth_mm > 0)]) < 5000  # mm, ~3.5 m
+    # the same files with the data set loader's lowercase keys
+    low = tmp_path / "low" / "training"
+    (low / "json" / "p0").mkdir(parents=True)
+    (low / "small_patches").symlink_to(REAL_NICR / "orientation" / "small_patches")
+    for jp in (REAL_NICR / "orientation" / "json" / "p0").glob("*.json"):
+        obj = json.loads(jp.read_text())
+        for k in ("Degree", "ROI_x", "ROI_y"):
+            obj[k.lower()] = obj.pop(k)
+        (low / "json" / "p0" / jp.name).write_text(json.dumps(obj))
+    again = nicr.load_orientation(tmp_path / "low", "train")
+    assert [r.orientation_deg for r in again] == [r.orientation_deg for r in recs]
+
+
+@pytest.mark.skipif(not REAL_NICR.is_dir(), reason="../shared/real_data/nicr is absent")
+def test_real_multitask_patches_read():
+    from perceptlab.person.realdata import real_patches
+
+    pats = real_patches(REAL_NICR)
+    labels = [p[0] for p in pats]
+    for lab in ("standing", "sitting", "squatting", "non-person"):
+        assert labels.count(lab) == 2
+    assert labels.count("orientation") == 3
+    for _, path, d, m in pats:
+        assert d.dtype == np.uint16 and m.shape == d.shape and m.any(), path

@@ -135,9 +135,35 @@ def _where(path: Path, text: str, key: str) -> str:
     return str(path)
 
 
+# spellings of the same key: the released Orientation examples write "Degree", "ROI_x",
+# "ROI_y", the data set's own loader reads "degree", "roi_x", "roi_y"; the Multi-Task
+# loader reads "Class", "ROI_X", "ROI_Y", "ROI_Width", "ROI_Height"
+KEY_SPELLINGS = {
+    "Degree": ("Degree", "degree"),
+    "ROI_x": ("ROI_x", "roi_x"),
+    "ROI_y": ("ROI_y", "roi_y"),
+    "Class": ("Class", "class"),
+    "ROI_X": ("ROI_X", "roi_X"),
+    "ROI_Y": ("ROI_Y", "roi_Y"),
+    "ROI_Width": ("ROI_Width", "roi_width"),
+    "ROI_Height": ("ROI_Height", "roi_height"),
+}
+
+
+def _spelling(obj: dict, key: str, path: Path) -> str:
+    """The spelling of ``key`` this json uses (both at once is an error)."""
+    names = KEY_SPELLINGS.get(key, (key,))
+    found = [n for n in names if n in obj]
+    if len(found) > 1:
+        raise DatasetFormatError(f"{path}: json has both {found[0]!r} and {found[1]!r}")
+    if not found:
+        alt = f" (or {', '.join(repr(n) for n in names[1:])})" if len(names) > 1 else ""
+        raise DatasetFormatError(f"{path}: json lacks the key {key!r}{alt}")
+    return found[0]
+
+
 def _get(obj: dict, key: str, path: Path, text: str, kind=(int, float)):
-    if key not in obj:
-        raise DatasetFormatError(f"{path}: json lacks the key {key!r}")
+    key = _spelling(obj, key, path)
     v = obj[key]
     if isinstance(v, bool) or not isinstance(v, kind):
         raise DatasetFormatError(
@@ -201,8 +227,9 @@ def load_multitask(root, split: str) -> list[PatchRecord]:
         obj, text = _read_json(jp)
         cls = _get(obj, "Class", jp, text, str)
         if cls not in CLASSES:
+            k = _spelling(obj, "Class", jp)
             raise DatasetFormatError(
-                f"{_where(jp, text, 'Class')}: unknown Class {cls!r}; expected one of {CLASSES}"
+                f"{_where(jp, text, k)}: unknown Class {cls!r}; expected one of {CLASSES}"
             )
         x, y, w, h = (
             _get(obj, k, jp, text, int) for k in ("ROI_X", "ROI_Y", "ROI_Width", "ROI_Height")
@@ -275,12 +302,12 @@ def load_orientation(root, split: str) -> list[PatchRecord]:
         obj, text = _read_json(jp)
         deg = _get(obj, "Degree", jp, text)
         if not (np.isfinite(deg) and 0 <= deg < 360):
-            raise DatasetFormatError(
-                f"{_where(jp, text, 'Degree')}: Degree {deg} is outside [0, 360)"
-            )
+            k = _spelling(obj, "Degree", jp)
+            raise DatasetFormatError(f"{_where(jp, text, k)}: {k} {deg} is outside [0, 360)")
         rois = []
         for key in ("ROI_x", "ROI_y"):
             r = _get(obj, key, jp, text, dict).get("small")
+            key = _spelling(obj, key, jp)
             if not (
                 isinstance(r, list)
                 and len(r) == 2

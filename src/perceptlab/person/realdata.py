@@ -1,0 +1,54 @@
+"""The real NICR sample patches kept beside the project (never shipped with it).
+
+``<repo>/../shared/real_data/nicr`` holds a few patches of the released data sets:
+``multitask/<posture or negative><nn>.pgm`` (16-bit depth, mm, 0 = background) and the
+Orientation layout under ``orientation/``. These helpers find and read them, for the
+twin-versus-real figure and for checks of the predict command; nothing here is needed
+to run the notebook without them.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from perceptlab.person.formats import read_depth, read_mask
+
+
+def real_nicr_dir(root=None) -> Path | None:
+    """The real NICR sample folder ``<root>/nicr``, or None when it is absent. ``root``
+    None: ``$PERCEPTLAB_REAL_DATA`` if set, else ``<repo>/../shared/real_data``."""
+    import os
+
+    from perceptlab.notebook import repo_root
+
+    if root is None:
+        root = os.environ.get("PERCEPTLAB_REAL_DATA") or repo_root().parent / "shared" / "real_data"
+    d = Path(root) / "nicr"
+    return d if d.is_dir() else None
+
+
+def patch_label(path) -> str:
+    """'standing', 'sitting', 'squatting', 'non-person' or 'orientation' from a file name."""
+    name = Path(path).name
+    m = re.match(r"(standing|sitting|squatting|negative)\d*", name)
+    if m:
+        return "non-person" if m.group(1) == "negative" else m.group(1)
+    return "orientation" if name.endswith("_Depth.pgm") else "unknown"
+
+
+def real_patches(folder) -> list[tuple[str, Path, np.ndarray, np.ndarray]]:
+    """(label, depth path, depth_mm uint16, mask bool) of every real patch under ``folder``;
+    the mask is the sibling ``_Mask.png`` when it exists, else depth > 0."""
+    folder = Path(folder)
+    paths = sorted((folder / "multitask").glob("*.pgm"))
+    paths += sorted((folder / "orientation").rglob("*_Depth.pgm"))
+    out = []
+    for p in paths:
+        d = read_depth(p)
+        mp = p.with_name(p.name.replace("_Depth.pgm", "_Mask.png"))
+        m = read_mask(mp) if mp != p and mp.exists() else d > 0
+        out.append((patch_label(p), p, d, m))
+    return out
