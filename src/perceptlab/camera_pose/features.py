@@ -54,13 +54,13 @@ class VGG19FC7(torch.nn.Module):
 def load_weights(net: torch.nn.Module, weights_path) -> None:
     """Load a checkpoint into ``net`` strictly (every key, every shape), naming the file.
 
-    Reads through :func:`perceptlab.train._load` (the reader ``train.fit`` resumes with, so a
-    truncated or foreign file names itself); a missing, unexpected or misshapen key raises
-    :class:`perceptlab.io.DataError` listing the first few.
+    Reads through :func:`perceptlab.train.checkpoint.load` (the reader ``train.fit`` resumes
+    with, so a truncated or foreign file names itself); a missing, unexpected or misshapen key
+    raises :class:`perceptlab.io.DataError` listing the first few.
     """
-    from perceptlab.train import _load
+    from perceptlab.train.checkpoint import load
 
-    state = _load(Path(weights_path))
+    state = load(Path(weights_path))
     if isinstance(state, dict) and "model" in state and isinstance(state["model"], dict):
         state = state["model"]  # a train.fit checkpoint
     try:
