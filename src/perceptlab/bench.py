@@ -9,13 +9,13 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import importlib
-import json
 import os
 import platform
 import time
 import traceback
+import warnings
 
-from perceptlab.io import write_json
+from perceptlab.io import DataError, read_json, write_json
 from perceptlab.notebook import git_commit, repo_root
 
 # Dotted module paths under perceptlab; a module that does not exist (yet) is skipped.
@@ -46,9 +46,10 @@ def main(argv=None) -> int:
     path = repo_root() / "results" / "bench.json"
     if args.only and path.exists():  # a partial run updates its rows, keeps the others
         try:
-            out["results"] = json.loads(path.read_text()).get("results", {})
-        except json.JSONDecodeError:
-            pass
+            prev = read_json(path)
+            out["results"] = dict(prev.get("results", {})) if isinstance(prev, dict) else {}
+        except (DataError, TypeError, ValueError) as exc:  # the other rows are lost: say so
+            warnings.warn(f"{path}: unreadable ({exc}); its other rows are not kept", stacklevel=1)
     for name in args.only or MODULES:
         try:
             mod = importlib.import_module(f"perceptlab.{name}")
