@@ -273,3 +273,15 @@ def test_discard_cache_warns_naming_the_file_and_deletes_it(tmp_path):
     with pytest.warns(CacheWarning, match=rf"{p}: unreadable cache \(BadZipFile: bad\)"):
         discard_cache(p, zipfile.BadZipFile("bad"))
     assert not p.exists()
+
+
+def test_cached_dir_through_a_symlink_rebuilds_the_target(tmp_path):
+    big = tmp_path / "big disk" / "twin"
+    cached_dir(big, 1, _builder([], "a"))
+    link = tmp_path / "data" / "twin"
+    link.parent.mkdir()
+    link.symlink_to(big, target_is_directory=True)
+    assert cached_dir(link, 2, _builder([], "b")) is True
+    assert link.is_symlink() and (big / "data.txt").read_text() == "b"
+    assert sorted(p.name for p in big.parent.iterdir()) == ["twin"]
+    assert sorted(p.name for p in link.parent.iterdir()) == ["twin"]

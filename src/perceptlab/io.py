@@ -418,6 +418,8 @@ def cached_dir(
     import warnings
 
     path = Path(path)
+    if path.is_symlink():  # e.g. data/<package> -> a bigger disk: build and swap over there
+        path = path.resolve()
     ensure_dir(path.parent)
     with _lock(path):
         old = path.with_name(f".{path.name}.old")
