@@ -18,6 +18,7 @@ from perceptlab.io import (
     MissingFileError,
     _umask,
     cached_dir,
+    clean_stale_temporaries,
     discard_cache,
     ensure_dir,
     read_json,
@@ -118,6 +119,18 @@ def test_stale_temporaries_are_removed_at_the_next_write(tmp_path):
     assert not dead.exists() and not legacy_old.exists()
     assert live.exists() and legacy_new.exists() and other.exists()
     assert json.loads((tmp_path / "metrics.json").read_text()) == {"a": 1}
+
+
+def test_a_folder_is_scanned_for_leftovers_once_per_process(tmp_path, monkeypatch):
+    calls = []
+    real = os.scandir
+    monkeypatch.setattr(os, "scandir", lambda p: calls.append(p) or real(p))
+    for i in range(20):
+        write_text(tmp_path / f"frame_{i:03d}.txt", "x")
+    assert len(calls) == 1
+    dead = tmp_path / f".frame_000.{_dead_pid()}.abcdefgh.tmp.txt"
+    dead.write_text("partial")
+    assert clean_stale_temporaries(tmp_path, again=True) == [dead]
 
 
 def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):

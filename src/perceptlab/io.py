@@ -127,31 +127,42 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def clean_stale_temporaries(path: str | os.PathLike) -> list[Path]:
-    """Delete the temporary files that crashed writers of ``path`` left beside it.
+_TEMP_WITH_PID = re.compile(r"^\..+\.(\d+)\.[a-z0-9_]{8}\.tmp(\.[^.]*)?$")
+_TEMP_LEGACY = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp(\.[^.]*)?$")
+_SCANNED: set[str] = set()  # folders this process has already cleaned
 
-    A leftover is stale when the process that made it no longer runs (or, for one without
-    a process id, when it is over an hour old). Returns the files removed.
+
+def clean_stale_temporaries(folder: str | os.PathLike, *, again: bool = False) -> list[Path]:
+    """Delete the temporary files that crashed writers left in ``folder``.
+
+    A leftover ``.<stem>.<pid>.<8 random>.tmp<suffix>`` is stale when its process no longer
+    runs; an older one without a process id when it is over an hour old. Each folder is
+    scanned once per process (at its first write), so writing many files into one folder
+    stays linear; ``again`` forces a new scan. Returns the files removed.
     """
-    path = Path(path)
-    stem, suffix = re.escape(path.stem), re.escape(f".tmp{path.suffix}")
-    pat = re.compile(rf"^\.{stem}\.(?:(\d+)\.)?[a-z0-9_]{{8}}{suffix}$")
+    folder = Path(folder)
+    key = str(folder.resolve()) if folder.exists() else str(folder)
+    if key in _SCANNED and not again:
+        return []
+    _SCANNED.add(key)
     removed = []
     try:
-        entries = list(os.scandir(path.parent))
+        entries = list(os.scandir(folder))
     except OSError:
         return removed
     now = time.time()
     for e in entries:
-        m = pat.match(e.name)
-        if not m:
+        if not e.name.startswith(".") or ".tmp" not in e.name:
             continue
         try:
-            if m.group(1) is not None:
+            m = _TEMP_WITH_PID.match(e.name)
+            if m is not None:
                 stale = not _pid_alive(int(m.group(1)))
-            else:
+            elif _TEMP_LEGACY.match(e.name):
                 stale = now - e.stat(follow_symlinks=False).st_mtime > _STALE_AGE_S
-            if stale:
+            else:
+                continue
+            if stale and e.is_file(follow_symlinks=False):
                 os.unlink(e.path)
                 removed.append(Path(e.path))
         except OSError:
@@ -198,11 +209,12 @@ def atomic_path(path: str | os.PathLike, *, fsync: bool = True) -> Iterator[Path
     plain ``open()`` would give it (0644 under the usual umask 022, not mkstemp's 0600),
     is fsynced before the rename (``fsync=False`` skips that, and files inside a
     :func:`cached_dir` build folder are synced together at its end), and leftovers of
-    crashed earlier writes of ``path`` are removed first.
+    crashed earlier writes in its folder are removed first (once per folder and process).
     """
     path = Path(path)
     ensure_dir(path.parent)
-    clean_stale_temporaries(path)
+    if not _inside_build(path):  # a fresh build folder holds no leftovers
+        clean_stale_temporaries(path.parent)
     fd, tmp = tempfile.mkstemp(
         prefix=f".{path.stem}.{os.getpid()}.", suffix=f".tmp{path.suffix}", dir=path.parent
     )
