@@ -92,13 +92,107 @@ def test_fit_trains_under_bf16_autocast():
     assert dtypes[0] == torch.bfloat16
     assert net[0].weight.dtype == torch.float32  # autocast leaves the weights in fp32
     assert res.history[-1]["train_loss"] < 0.7 * res.history[0]["train_loss"]
-    with pytest.raises(ValueError, match="compile"):
-        fit(
-            net,
-            batches,
-            loss_fn=loss_fn,
-            epochs=1,
-            progress=False,
-            optimizer=torch.optim.Adam(net.parameters()),
-            fast=accel.FastPath(compile=True),
-        )
+
+
+def test_compile_is_in_place_and_keeps_the_checkpoint_keys():
+    net = torch.nn.Sequential(torch.nn.Conv2d(1, 4, 3), torch.nn.BatchNorm2d(4))
+    keys = list(net.state_dict())
+    out = accel.FastPath(compile=True).prepare(net)  # compiles lazily: nothing runs here
+    assert out is net and list(net.state_dict()) == keys
+
+
+def _bn_net():
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(
+        torch.nn.Conv2d(1, 6, 3, padding=1, bias=False),
+        torch.nn.BatchNorm2d(6),
+        torch.nn.ReLU(),
+        torch.nn.Conv2d(6, 4, 3),
+        torch.nn.BatchNorm2d(4),
+        torch.nn.Flatten(),
+        torch.nn.Linear(4 * 6 * 6, 3),
+    )
+    net.train()
+    for _ in range(3):  # running statistics away from their initial (0, 1)
+        net(torch.randn(16, 1, 8, 8) * 3 + 1)
+    return net.eval()
+
+
+def test_fold_batchnorm_keeps_eval_outputs_and_leaves_the_model():
+    net = _bn_net()
+    x = torch.randn(5, 1, 8, 8)
+    folded, n = accel.fold_batchnorm(net)
+    assert n == 2
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded.modules())
+    assert sum(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules()) == 2
+    with torch.no_grad():
+        torch.testing.assert_close(folded(x), net(x), rtol=1e-4, atol=1e-5)
+
+
+def test_fold_batchnorm_handles_resnet_blocks():
+    import torchvision
+
+    torch.manual_seed(0)
+    net = torchvision.models.resnet18(weights=None, num_classes=3)
+    for m in net.modules():  # non-trivial statistics and affine parameters
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+            m.weight.data.uniform_(0.5, 1.5)
+    net.eval()
+    folded, n = accel.fold_batchnorm(net)
+    assert n == 20 and not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded.modules())
+    x = torch.randn(2, 3, 64, 64)
+    with torch.no_grad():
+        ref = net(x)
+        torch.testing.assert_close(folded(x), ref, rtol=1e-3, atol=1e-4 * ref.abs().max())
+
+
+def test_inference_runner_matches_eager_and_returns_float32():
+    net = _bn_net()
+    x = torch.randn(5, 1, 8, 8)
+    with torch.no_grad():
+        ref = net(x)
+    run = accel.inference_runner(net, accel.FastPath("bf16", channels_last=True, reason="t"))
+    out = run(x)
+    assert out.dtype == torch.float32 and run.folded == 2
+    assert float((out - ref).norm() / ref.norm()) < 0.05
+    exact = accel.inference_runner(net, accel.FP32)(x)
+    torch.testing.assert_close(exact, ref, rtol=1e-4, atol=1e-5)
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules())  # untouched
+
+
+def test_onnx_runner_matches_eager_on_a_dict_model():
+    pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnx")
+
+    class Two(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.body = _bn_net()
+
+        def forward(self, x):
+            y = self.body(x)
+            return {"b": y[:, :2], "a": torch.softmax(y, 1)}
+
+    net = Two().eval()
+    run = accel.onnx_runner(net, torch.randn(2, 1, 8, 8), threads=1)
+    x = torch.randn(7, 1, 8, 8)  # another batch size: the batch axis is dynamic
+    out = run(x)
+    with torch.no_grad():
+        ref = net(x)
+    assert set(out) == {"a", "b"}
+    for k in ref:
+        torch.testing.assert_close(out[k], ref[k], rtol=1e-4, atol=1e-5)
+
+
+def test_metric_parity_uses_relative_and_unit_tolerances():
+    ref = {"f1": 0.80, "orientation_mae_deg": 30.0}
+    ok = accel.metric_parity(ref, {"f1": 0.795, "orientation_mae_deg": 30.9},
+                             abs_tol={"orientation_mae_deg": 1.0})  # fmt: skip
+    assert ok["ok"] and abs(ok["checks"]["f1"]["change"] + 0.005) < 1e-12
+    bad = accel.metric_parity(ref, {"f1": 0.78, "orientation_mae_deg": 30.0})
+    assert not bad["ok"] and not bad["checks"]["f1"]["ok"]
+    assert bad["checks"]["orientation_mae_deg"]["ok"]
+    missing = accel.metric_parity(ref, {"f1": 0.8})
+    assert not missing["ok"] and missing["checks"]["orientation_mae_deg"]["variant"] is None

@@ -137,3 +137,26 @@ def test_same_seed_same_non_timing_results():
         return {v: (r["metrics"], r["max_abs_diff"]) for v, r in res.items()}
 
     assert once() == once()
+
+
+def test_fast_path_and_onnxruntime_variants_agree_with_eager():
+    torch.manual_seed(0)
+    model = TwoHead().eval()
+    x = torch.randn(4, 1, 12, 12)
+    with torch.no_grad():
+        ref = pv.flatten_outputs(model(x))
+    runner = pv.make_variant("fast_path", model)
+    got = pv.flatten_outputs(runner(x))
+    assert all(torch.allclose(g, r, atol=0.05) for g, r in zip(got, ref, strict=True))
+    assert "precision" in runner.fast
+    try:
+        onnx = pv.make_variant("onnxruntime", model, example=x)
+    except pv.VariantUnavailable as exc:
+        assert "onnx" in str(exc)  # reported with its reason where the package is missing
+        return
+    got = pv.flatten_outputs(onnx(torch.randn(3, 1, 12, 12)))  # dynamic batch axis
+    assert [g.shape[0] for g in got] == [3, 3]
+    got = pv.flatten_outputs(onnx(x))
+    assert all(torch.allclose(g, r, atol=1e-5) for g, r in zip(got, ref, strict=True))
+    with pytest.raises(pv.VariantUnavailable, match="example"):
+        pv.make_variant("onnxruntime", model)

@@ -294,8 +294,8 @@ def fit(
         its memory layout, the default step's ``loss_fn`` runs under its autocast (the
         loss is cast back to fp32 before backward; fp16 uses a gradient scaler). A
         ``step_fn`` or ``evaluate`` that wants the low precision enters
-        ``fast.autocast()`` itself. ``fast.compile`` is refused (it renames the
-        checkpoint keys).
+        ``fast.autocast()`` itself. ``fast.compile`` compiles the model in place, so the
+        checkpoints keep the eager model's keys.
     """
     if epochs < 1:
         raise ValueError(f"epochs must be >= 1, got {epochs}")
@@ -315,8 +315,6 @@ def fit(
     device = torch.device(device)
     model.to(device)
     fast = fast or FastPath(device_type=device.type)
-    if fast.compile:
-        raise ValueError("fit does not compile models (checkpoint keys would change)")
     fast.prepare(model)
     scaler = torch.amp.GradScaler(device.type) if fast.needs_grad_scaler else None
     ckpt_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None

@@ -19,6 +19,11 @@ Variants (names are the keys of ``VARIANTS``):
   (weights int8, activations quantised on the fly); convolutions stay fp32.
 - ``fp16_cuda``: the whole model in float16 on the GPU (what TensorRT fp16 does on the
   Jetson of paper 000 Fig. 5); needs CUDA.
+- ``fast_path``: :func:`perceptlab.accel.inference_runner` with ``resolve("auto")``: batch
+  norm folded into the convolutions, channels_last, bf16 autocast where the CPU has bf16
+  instructions, ``torch.inference_mode``. What the repository uses for inference.
+- ``onnxruntime``: exported with ``torch.onnx`` and run by ONNX Runtime on the CPU
+  (:func:`perceptlab.accel.onnx_runner`); needs the ``onnxruntime`` and ``onnx`` packages.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from collections.abc import Callable, Mapping
 import torch
 from torch import nn
 
+from perceptlab import accel
 from perceptlab.profiling.timing import cuda_status, interleaved_latency, measure_latency
 
 __all__ = [
@@ -174,6 +180,29 @@ def _variant_fp16_cuda(model, device):
     return _runner(m, lambda x: _to(x, device="cuda", dtype=torch.float16))
 
 
+def _variant_fast_path(model, device):
+    m = copy.deepcopy(model).to(device)
+    fast = accel.resolve("auto", device=device, model=m)
+    inner = accel.inference_runner(m, fast)
+
+    def call(x):
+        return inner(_to(x, device=device))
+
+    call.model, call.fast = inner.model, fast.describe()
+    return call
+
+
+def _variant_onnx(model, device, example=None):
+    if torch.device(device).type != "cpu":
+        raise VariantUnavailable("the ONNX Runtime variant runs on the CPU execution provider")
+    if example is None or not isinstance(example, torch.Tensor):
+        raise VariantUnavailable("the ONNX Runtime variant needs a single example tensor")
+    try:
+        return accel.onnx_runner(model, example)
+    except accel.OnnxUnavailable as exc:
+        raise VariantUnavailable(str(exc)) from exc
+
+
 VARIANTS: dict[str, Callable] = {
     "eager_fp32": _eager,
     "channels_last": _variant_channels_last,
@@ -181,18 +210,25 @@ VARIANTS: dict[str, Callable] = {
     "bf16_autocast": _variant_bf16,
     "int8_dynamic_linear": _variant_int8,
     "fp16_cuda": _variant_fp16_cuda,
+    "fast_path": _variant_fast_path,
+    "onnxruntime": _variant_onnx,
 }
+# variants that need an example input to be built (an exporter traces it)
+_NEEDS_EXAMPLE = {"onnxruntime"}
 
 
-def make_variant(name: str, model: nn.Module, device: str = "cpu") -> Callable:
+def make_variant(name: str, model: nn.Module, device: str = "cpu", example=None) -> Callable:
     """``runner(x) -> outputs`` for variant ``name`` of ``model`` (a copy; ``model`` is kept).
 
     ``x`` is a tensor or a tuple of positional arguments on any device; the runner moves
-    it; ``runner.model`` is the prepared module. Raises :class:`VariantUnavailable` where
-    the variant cannot exist here.
+    it; ``runner.model`` is the prepared module. ``example`` is the input an exporting
+    variant (``onnxruntime``) traces. Raises :class:`VariantUnavailable` where the variant
+    cannot exist here.
     """
     if name not in VARIANTS:
         raise ValueError(f"unknown variant {name!r}; choose from {list(VARIANTS)}")
+    if name in _NEEDS_EXAMPLE:
+        return VARIANTS[name](model, device, example)
     return VARIANTS[name](model, device)
 
 
@@ -237,7 +273,7 @@ def compare_variants(
             continue
         try:
             t0 = time.perf_counter()
-            runner = make_variant(name, model, device)
+            runner = make_variant(name, model, device, example)
             with torch.inference_mode():
                 out = flatten_outputs(runner(example))  # first call: compiles, if it does
             ready[name] = (runner, out, time.perf_counter() - t0)
