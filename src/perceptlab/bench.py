@@ -27,7 +27,8 @@ MODULES = (
     "person.bench",
     "warehouse.bench",
     "pedestrians.bench",
-    "profiling_bench",
+    "profiling.bench",
+    "latency.bench",
 )
 
 
