@@ -107,15 +107,6 @@ def test_fps_sweep_passes_the_count_and_inverts_latency():
         assert math.isfinite(v["fps"]) and v["fps"] == pytest.approx(1000 / v["median_ms"])
 
 
-def test_try_import_names_what_is_missing():
-    (sqrt, pi), why = su.try_import("math", "sqrt", "pi")
-    assert why is None and sqrt(4.0) == 2.0 and pi > 3
-    objs, why = su.try_import("math", "sqrt", "no_such_thing")
-    assert objs is None and "no_such_thing" in why
-    objs, why = su.try_import("perceptlab.no_such_package", "x")
-    assert objs is None and "cannot be imported" in why
-
-
 def test_time_models_budget_cuts_repeats_but_not_below_minimum():
     x = torch.randn(2, 8)
     rows = su.time_models(

@@ -36,9 +36,13 @@ def inference_targets(quick: bool = False, threads: int | None = None) -> dict:
         torch.manual_seed(0)
         x = torch.rand(batch, 1, *hw, generator=gen)
         res = compare_variants(
-            build_person_net(name), x, INFERENCE_VARIANTS, threads=threads,
-            warmup=1 if quick else 3, repeats=3 if quick else 15,
-        )  # fmt: skip
+            build_person_net(name),
+            x,
+            INFERENCE_VARIANTS,
+            threads=threads,
+            warmup=1 if quick else 3,
+            repeats=3 if quick else 15,
+        )
         out[name] = {
             v: {"hz": 1e3 / r["median_ms"], "speedup": r["speedup"]}
             if "median_ms" in r

@@ -138,9 +138,14 @@ def training_throughputs(
             )
         else:
             res = training_throughput(
-                case.model, case.batch, case.loss_fn, paths, warmup=warmup, repeats=repeats,
+                case.model,
+                case.batch,
+                case.loss_fn,
+                paths,
+                warmup=warmup,
+                repeats=repeats,
                 threads=threads,
-            )  # fmt: skip
+            )
         out[name] = {**res, "note": case.note, "mode": "train" if case.loss_fn else "extract"}
         del case
     return out

@@ -1,8 +1,7 @@
 """The experiments of notebook 05 as small functions over models the caller builds.
 
-The caller (the notebook) imports the paper packages and passes models, inputs and
-per-frame callables in; this module only times and summarises, so it depends on no
-paper package.
+The caller (:mod:`perceptlab.latency.chapter`) builds the paper packages' models and
+passes models, inputs and per-frame callables in; this module only times and summarises.
 
 - :func:`time_models`: one :func:`perceptlab.profiling.timing.profile_model` row per model and
   thread count (and CUDA), each beside the ceiling measured for that setting.
@@ -16,7 +15,6 @@ paper package.
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Iterable, Mapping
 
 from torch import nn
@@ -36,7 +34,6 @@ __all__ = [
     "multi_vs_single",
     "rows_markdown",
     "time_models",
-    "try_import",
 ]
 
 # the columns of a results row (issue 9 section 1): key -> header
@@ -67,22 +64,6 @@ def rows_markdown(rows: list[dict], columns: Mapping[str, str] = ROW_COLUMNS) ->
     lines = ["| " + " | ".join(columns.values()) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(fmt(r.get(k)) for k in columns) + " |" for r in rows]
     return "\n".join(lines)
-
-
-def try_import(module: str, *names: str) -> tuple[tuple | None, str | None]:
-    """``(objects, None)`` if ``module`` has all ``names``, else ``(None, reason)``.
-
-    The notebook times models that other notebooks' packages provide; where one is not
-    there (yet), that part of the notebook is left out and the reason is reported.
-    """
-    try:
-        mod = importlib.import_module(module)
-    except ImportError as exc:
-        return None, f"{module} cannot be imported ({exc})"
-    missing = [n for n in names if not hasattr(mod, n)]
-    if missing:
-        return None, f"{module} has no {', '.join(missing)}"
-    return tuple(getattr(mod, n) for n in names), None
 
 
 def _settings(threads: Iterable[int], cuda: bool) -> list[tuple[str, int | None]]:

@@ -1,0 +1,81 @@
+import pytest
+
+from perceptlab.latency import paper as lp
+from perceptlab.latency.chapter import table_i_ranks
+
+
+def _nets(donet_hz, mnv2_hz):
+    return {"donet": {"hz_best_cpu": donet_hz}, "mobilenet_v2_0.25": {"hz_best_cpu": mnv2_hz}}
+
+
+def test_realtime_claim_verdict_margin_and_not_testable():
+    ok = lp.realtime_claim(_nets(10.0, 6.0), full_size=True)
+    assert ok["reproduced"] is True and ok["margin"] == pytest.approx(0.2)
+    bad = lp.realtime_claim(_nets(10.0, 4.0), full_size=True)
+    assert bad["reproduced"] is False and bad["margin"] == pytest.approx(-0.2)
+    tiny = lp.realtime_claim(_nets(10.0, 6.0), full_size=False)
+    assert tiny["reproduced"] is None and "not testable" in tiny["evidence"]
+    missing = lp.realtime_claim({"donet": {"hz_best_cpu": 9.0}}, full_size=True)
+    assert missing["reproduced"] is None
+
+
+def test_shared_backbone_claim_uses_the_worst_ratio():
+    ok = lp.shared_backbone_claim({"donet": 1.05, "resnet18": 0.9}, testable=True)
+    assert ok["reproduced"] and ok["margin"] == pytest.approx(0.05)
+    bad = lp.shared_backbone_claim({"donet": 1.3}, testable=True)
+    assert bad["reproduced"] is False and bad["margin"] == pytest.approx(-0.15)
+    assert lp.shared_backbone_claim({"donet": 1.0}, testable=False)["reproduced"] is None
+
+
+def test_warehouse_fps_and_proposal_claims():
+    assert lp.warehouse_claim(40.0, 20.0)["margin"] == 20.0
+    assert lp.warehouse_claim(40.0, -3.0)["reproduced"] is False
+    falls = lp.fps_falls_claim(40.0, 30.0, 1, 9)
+    assert falls["reproduced"] and falls["margin"] == pytest.approx(0.25)
+    assert lp.fps_falls_claim(30.0, 30.0, 1, 9)["reproduced"] is False
+    prop = lp.proposals_claim(8.0)
+    assert prop["reproduced"] is None and prop["margin"] == pytest.approx(1.0)
+
+
+def test_parity_claim_checks_fast_path_and_onnx_against_eager():
+    tol = {"rel_tol": 0.01, "abs_tol": {"orientation_mae_deg": 1.0}}
+    eager = {"metrics": {"person_f1": 0.9, "orientation_mae_deg": 40.0}}
+    good = {"metrics": {"person_f1": 0.895, "orientation_mae_deg": 40.5}}
+    off = {"metrics": {"person_f1": 0.85, "orientation_mae_deg": 40.0}}
+    res = lp.parity_claim({"eager_fp32": eager, "fast_path": good, "onnxruntime": good}, tol)
+    # least tolerance left: person F1, 0.009 - 0.005
+    assert res["reproduced"] is True and res["margin"] == pytest.approx(0.004)
+    res = lp.parity_claim({"eager_fp32": eager, "fast_path": good, "onnxruntime": off}, tol)
+    assert res["reproduced"] is False and res["margin"] < 0
+    res = lp.parity_claim({"eager_fp32": eager, "fast_path": {"failed": "no onnx"}}, tol)
+    assert res["reproduced"] is None and "no onnx" in res["evidence"]
+
+
+def test_table_i_ranks_follow_the_printed_numbers():
+    ranks = table_i_ranks()
+    # orientation MAE, posture bAcc, person F1 of Table I: MobileNetV2 1.0 is best at all three
+    assert ranks["mobilenet_v2_1.0"] == (1, 1, 1)
+    assert ranks["donet"] == (6, 7, 8) and ranks["resnet18"] == (8, 6, 6)
+    assert sorted(r[0] for r in ranks.values()) == list(range(1, 9))
+
+
+def test_results_table_rows_have_the_contract_columns():
+    m = {
+        "peak_gflops": {"1": 100.0, "2": 190.0},
+        "load": [1.0, 2.0],
+        "person_nets": {"donet": {"hz_1thread": 9.0, "hz": 15.0, "share_of_peak_1thread": 0.2,
+                                  "share_of_peak": 0.2}},
+        "multi_vs_single": {"per_backbone": {}, "paper001": {}},
+        "optimisations": {"person/donet": {
+            "eager_fp32": {"speedup": 1.0},
+            "fast_path": {"speedup": 3.0, "median_ms": 20.0, "threads": 1, "metric_change": {}},
+            "onnxruntime": {"failed": "ImportError: no onnxruntime"}}},
+        "missing": {"warehouse": "not built"},
+    }  # fmt: skip
+    table = lp.results_table(m, batch=20, all_threads=2, ratio_threads=1)
+    assert all({"quantity", "paper", "ours", "note"} <= set(r) for r in table)
+    by = {r["quantity"]: r for r in table}
+    assert by["DONet: batch of 20, Hz on CPU"]["paper"] == ">= 5"
+    assert by["person/donet: onnxruntime speed-up over eager fp32"]["ours"] == "failed"
+    assert by["donet: fast path, Hz at batch 20"]["ours"] == 50.0
+    assert "warehouse: not measured" in by
