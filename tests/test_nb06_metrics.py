@@ -1,4 +1,4 @@
-"""Notebook 06 on the stub: the metrics.json keys of issue 7 and sane ranges."""
+"""Notebook 06 on the stub: the metrics.json keys and sane ranges."""
 
 import math
 
@@ -15,18 +15,29 @@ TABLE3 = {"equal", "dwa", "gls", "rlw", "uncertainty", "gradnorm", "cagrad", "gr
 def test_nb06(notebook_metrics):
     rec = notebook_metrics(NB)
     m = rec["metrics"]
-    for model in ("monoloco", "ours"):
+    seeds = rec["settings"]["seeds"]
+    assert len(seeds) >= 2
+    for model in ("monoloco", "ours", "ours_in_sample"):
         assert LOC_KEYS <= set(m["localization"][model])
         assert m["localization"][model]["mae"] >= 0
         assert m["localization"][model]["max_ae"] >= m["localization"][model]["mae"]
+        sd = m["localization_spread"][model]["mae"]
+        assert sd["sd"] >= 0 and len(sd["values"]) == len(rec["settings"]["loc_seeds"])
+    for inputs in m["refiner_training_inputs_mae"].values():
+        assert {"in_sample", "out_of_fold"} <= set(inputs)
     fs = m["free_space"]
     assert {"miou", "obstacle_recall", "min_iou", "max_iou"} <= set(fs)
     assert 0 <= fs["min_iou"] <= fs["max_iou"] <= 1 and 0 <= fs["miou"] <= 1
     assert 0 <= fs["obstacle_recall"] <= 1
-    assert set(m["balancing"]) == TABLE3
-    for row in m["balancing"].values():
+    assert set(m["balancing"]) == TABLE3 == set(m["delta_mtl_per_seed"])
+    for method, row in m["balancing"].items():
         assert {"mae", "max_ae", "miou", "obstacle_recall", "delta_mtl"} <= set(row)
         assert 0 <= row["miou"] <= 1 and math.isfinite(row["delta_mtl"])
+        per_seed = m["delta_mtl_per_seed"][method]
+        assert len(per_seed) == len(seeds)
+        assert row["delta_mtl"] == pytest.approx(sum(per_seed) / len(per_seed))
+    for key, curves in m["curves"].items():
+        assert len(curves["curve"]) == rec["settings"]["net_epochs"], key
     c = m["cost"]
     assert {
         "params_single_sum",
@@ -37,4 +48,7 @@ def test_nb06(notebook_metrics):
     assert c["params_multi"] < c["params_single_sum"]  # the shared backbone is counted once
     assert m["data"]["validated_depth_agreement"] == 1.0  # annotations match the depth maps
     assert m["data"]["person_attention_gap_m"] < 1e-4 < m["data"]["batch_attention_gap_m"]
-    assert {c["claim"] for c in rec["claims"]}
+    claims = {c["claim"]: c for c in rec["claims"]}
+    assert any("Delta_MTL" in c for c in claims)
+    for c in claims.values():
+        assert c["reproduced"] in (True, False, None) and "evidence" in c

@@ -9,10 +9,12 @@ from perceptlab.warehouse.localization import (
     COCO_FLIP,
     KeypointRefiner,
     MonoLocoBaseline,
+    group_folds,
     laplacian_loss,
     localization_metrics,
     mirror,
     monoloco_inputs,
+    out_of_fold,
     person_points,
     predict,
     refinement_tokens,
@@ -150,3 +152,40 @@ def test_errors_by_range_bins_and_depth_share():
     assert [(r["lo"], r["n"]) for r in rows] == [(0, 2), (3, 1), (9, 2)]  # 6-9 m empty: left out
     assert [r["with_depth"] for r in rows] == [0.5, 1.0, 0.0]
     assert [r["mae_a"] for r in rows] == pytest.approx([0.3, 1.0, 1.0])
+
+
+def test_group_folds_partition_without_splitting_a_group():
+    groups = ["f1", "f1", "f2", "f3", "f3", "f3", "f4", "f5", "f1"]
+    folds = group_folds(groups, 3, seed=2)
+    assert len(folds) == 3
+    allidx = np.sort(np.concatenate(folds))
+    np.testing.assert_array_equal(allidx, np.arange(len(groups)))  # disjoint and covering
+    for f in folds:
+        inside = {groups[i] for i in f}
+        outside = {groups[i] for g in folds if g is not f for i in g}
+        assert not inside & outside
+    assert [f.tolist() for f in group_folds(groups, 3, seed=2)] == [f.tolist() for f in folds]
+    with pytest.raises(ValueError, match="at least 3 groups"):
+        group_folds(["a", "a", "b"], 3)
+    with pytest.raises(ValueError, match="k must be"):
+        group_folds(groups, 1)
+
+
+def test_out_of_fold_never_predicts_a_sample_seen_in_training():
+    n = 12
+    folds = group_folds(np.arange(n) // 2, 4, seed=0)
+    calls = []
+
+    def fit_predict(train_idx, held_idx):
+        assert not set(train_idx) & set(held_idx)
+        calls.append(len(held_idx))
+        # a "model" that memorises: it predicts the mean of its training indices
+        return np.full(len(held_idx), np.mean(train_idx))
+
+    out = out_of_fold(fit_predict, folds, n)
+    assert len(calls) == 4 and sum(calls) == n
+    for f in folds:
+        expected = np.mean(np.setdiff1d(np.arange(n), f))
+        np.testing.assert_allclose(out[f], expected)
+    with pytest.raises(ValueError, match="cover"):
+        out_of_fold(fit_predict, folds[:3], n)

@@ -269,3 +269,35 @@ def errors_by_range(d_gt, preds: dict, n_depth, edges=(0.0, 3.0, 6.0, 9.0, np.in
             row[f"mae_{name}"] = mae(d_gt[sel], np.asarray(p, float)[sel])
         rows.append(row)
     return rows
+
+
+def group_folds(groups, k: int, seed: int = 0) -> list[np.ndarray]:
+    """k folds of sample indices that never split a group (e.g. one frame's detections and
+    their mirrored copies): the distinct groups are shuffled with ``seed`` and dealt round
+    robin. groups (N,) hashable labels -> k arrays of indices, disjoint, covering 0..N-1."""
+    groups = np.asarray(groups)
+    labels = np.unique(groups)
+    if not isinstance(k, int | np.integer) or k < 2:
+        raise ValueError(f"k must be an integer >= 2, got {k!r}")
+    if len(labels) < k:
+        raise ValueError(f"k={k} folds need at least {k} groups, got {len(labels)}")
+    order = np.random.default_rng(seed).permutation(len(labels))
+    fold_of = {labels[j]: i % k for i, j in enumerate(order)}
+    which = np.array([fold_of[g] for g in groups])
+    return [np.flatnonzero(which == f) for f in range(k)]
+
+
+def out_of_fold(fit_predict, folds: list[np.ndarray], n: int) -> np.ndarray:
+    """Predictions (n,) where sample i's value comes from a model that never saw it.
+
+    ``fit_predict(train_idx, held_idx) -> (len(held_idx),)`` trains on ``train_idx`` and
+    predicts ``held_idx``; it is called once per fold. Stacking (Wolpert 1992) uses such
+    predictions to train a second stage on inputs as noisy as those it meets at test time.
+    """
+    out = np.full(n, np.nan)
+    every = np.arange(n)
+    for held in folds:
+        out[held] = fit_predict(np.setdiff1d(every, held), held)
+    if np.isnan(out).any():
+        raise ValueError("out_of_fold: the folds do not cover every sample")
+    return out

@@ -184,6 +184,7 @@ def keypoint_head_loss(
     ``conf_threshold`` confidence, plus the binary cross-entropy of the presence logits
     against "above threshold". logits (R, 34, h, w); keypoints (R, 17, 3); boxes (R, 4)."""
     K = keypoints.shape[1]
+    logits = logits.float()  # soft-argmax positions in bf16 would be coarse (8 mantissa bits)
     present = (keypoints[..., 2] > conf_threshold).to(logits.dtype)
     pos = soft_argmax(logits[:, :K])
     l1 = ((pos - to_cells(keypoints, boxes)).abs().sum(-1) * present).sum()

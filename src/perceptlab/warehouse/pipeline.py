@@ -3,26 +3,30 @@ the balancing study (Table 3) and the cost table (Table 4)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from perceptlab.metrics import delta_mtl
+from perceptlab.metrics import delta_mtl, mae
 from perceptlab.profiling.timing import count_parameters, measure_latency
 from perceptlab.warehouse.depth import validate_keypoint_depth
 from perceptlab.warehouse.formats import Annotations, read_depth
 from perceptlab.warehouse.localization import (
     KeypointRefiner,
     MonoLocoBaseline,
+    group_folds,
     localization_metrics,
     mirror,
     monoloco_inputs,
+    out_of_fold,
     predict,
     refinement_tokens,
     train_regressor,
 )
 from perceptlab.warehouse.models import FreeSpaceNet, KeypointNet, MultiTaskNet, example_inputs
+from perceptlab.warehouse.params import TABLE3_METHODS  # noqa: F401 (re-exported)
 from perceptlab.warehouse.training import (
     free_space_metrics,
     net_fns,
@@ -30,24 +34,41 @@ from perceptlab.warehouse.training import (
     predict_keypoints,
 )
 
-TABLE3_METHODS = (
-    "equal",
-    "dwa",
-    "gls",
-    "rlw",
-    "uncertainty",
-    "gradnorm",
-    "cagrad",
-    "graddrop",
-    "gradvac",
-    "pcgrad",
-)
+
+@dataclass
+class Localizers:
+    """The trained localizers of section 2.
+
+    mono               the MonoLoco-like baseline, trained on every training detection;
+    refiner            the keypoint-token refinement, trained on *out-of-fold* baseline
+                       distances (each from a baseline that never saw that detection);
+    refiner_in_sample  the same refinement trained on the full baseline's own training
+                       predictions (the former recipe; None unless asked for);
+    train_mae          mAE (m) of the baseline distances the refiners were trained on:
+                       {"out_of_fold": .., "in_sample": ..}; the test-time error is close
+                       to the first, the second is optimistic.
+    """
+
+    mono: MonoLocoBaseline
+    refiner: KeypointRefiner
+    refiner_in_sample: KeypointRefiner | None
+    train_mae: dict
 
 
 def fit_localizers(
-    train: Annotations, camera, *, epochs: int, seed: int = 0, checkpoint_dir=None
-) -> tuple[MonoLocoBaseline, KeypointRefiner]:
-    """Train the MonoLoco-like baseline, then the refinement on its (training) predictions.
+    train: Annotations,
+    camera,
+    *,
+    epochs: int,
+    k_folds: int = 5,
+    seed: int = 0,
+    in_sample: bool = False,
+    checkpoint_dir=None,
+) -> Localizers:
+    """Train the MonoLoco-like baseline, then the refinement on out-of-fold baseline
+    distances (``k_folds`` folds by frame; a frame's detections and their mirrored copies
+    stay in one fold). ``in_sample`` also trains the refinement on the full baseline's
+    training predictions, for the before/after comparison.
 
     The training set is doubled by left-right mirroring (the distance does not change).
     """
@@ -55,27 +76,49 @@ def fit_localizers(
     kp = np.concatenate([train.keypoints, kp_m])
     boxes = np.concatenate([train.boxes, box_m])
     d = np.concatenate([train.distance, train.distance]).astype(np.float32)
+    x = monoloco_inputs(kp, boxes, camera)
     ck = (lambda name: Path(checkpoint_dir) / name) if checkpoint_dir else (lambda name: None)
-    torch.manual_seed(seed)
-    mono = train_regressor(
-        MonoLocoBaseline(),
-        monoloco_inputs(kp, boxes, camera),
-        d,
-        epochs=epochs,
-        seed=seed,
-        checkpoint_dir=ck("monoloco"),
+
+    def baseline(idx, name):
+        torch.manual_seed(seed)
+        return train_regressor(
+            MonoLocoBaseline(), x[idx], d[idx], epochs=epochs, seed=seed, checkpoint_dir=ck(name)
+        )
+
+    mono = baseline(np.arange(len(d)), "monoloco")
+    folds = group_folds(list(train.frames) * 2, k_folds, seed)
+    fold_no = iter(range(k_folds))
+    d_oof = out_of_fold(
+        lambda tr, held: predict(baseline(tr, f"monoloco_fold{next(fold_no)}"), x[held]),
+        folds,
+        len(d),
+    ).astype(np.float32)
+
+    def refiner(d_mono, name):
+        torch.manual_seed(seed)
+        tokens = refinement_tokens(kp, boxes, camera, d_mono)
+        return train_regressor(
+            KeypointRefiner(), tokens, d, epochs=epochs, seed=seed, checkpoint_dir=ck(name)
+        )
+
+    d_in = predict(mono, x)
+    return Localizers(
+        mono=mono,
+        refiner=refiner(d_oof, "refiner"),
+        refiner_in_sample=refiner(d_in, "refiner_in_sample") if in_sample else None,
+        train_mae={"out_of_fold": mae(d, d_oof), "in_sample": mae(d, d_in)},
     )
-    d_mono = predict(mono, monoloco_inputs(kp, boxes, camera))
-    torch.manual_seed(seed)
-    ref = train_regressor(
-        KeypointRefiner(),
-        refinement_tokens(kp, boxes, camera, d_mono),
-        d,
-        epochs=epochs,
-        seed=seed,
-        checkpoint_dir=ck("refiner"),
+
+
+def fit_localizers_seed(
+    train: Annotations, camera, epochs: int, k_folds: int, checkpoint_root, seed: int
+) -> Localizers:
+    """:func:`fit_localizers` for one seed with both refiners, checkpointed under
+    ``checkpoint_root/seed<seed>`` (the argument order suits ``functools.partial``)."""
+    ck = Path(checkpoint_root) / f"seed{seed}" if checkpoint_root is not None else None
+    return fit_localizers(
+        train, camera, epochs=epochs, k_folds=k_folds, seed=seed, in_sample=True, checkpoint_dir=ck
     )
-    return mono, ref
 
 
 def localize(
@@ -178,8 +221,139 @@ def cost_table(net_size, localizer_models, repeats: int = 20, threads: int | Non
     }
 
 
-def md_table(headers: list, rows: list) -> str:
-    """A Markdown table from a header list and rows of cells."""
-    lines = ["| " + " | ".join(map(str, headers)) + " |", "|" + "---|" * len(headers)]
-    lines += ["| " + " | ".join(map(str, r)) + " |" for r in rows]
-    return "\n".join(lines)
+def localization_runs(loc: Localizers, test: Annotations, camera) -> dict:
+    """Test-set Table 1 numbers of one seed's localizers: ``monoloco``, ``ours`` (refiner
+    on out-of-fold inputs), ``ours_in_sample`` (if trained), each
+    :func:`.localization.localization_metrics`, plus the distances ``d_mono``, ``d_ours``
+    (N,) and the refiners' training-input mAE ``train_mae``."""
+    d_mono, d_ours = localize(loc.mono, loc.refiner, test.keypoints, test.boxes, camera)
+    out = {
+        "monoloco": localization_metrics(test.distance, d_mono),
+        "ours": localization_metrics(test.distance, d_ours),
+        "d_mono": d_mono,
+        "d_ours": d_ours,
+        "train_mae": dict(loc.train_mae),
+    }
+    if loc.refiner_in_sample is not None:
+        _, d_in = localize(loc.mono, loc.refiner_in_sample, test.keypoints, test.boxes, camera)
+        out["ours_in_sample"] = localization_metrics(test.distance, d_in)
+    return out
+
+
+def mean_spread(per_seed: dict) -> dict:
+    """{seed: {row: {key: number}}} -> {row: {key: {"mean", "sd", "values"}}}; ``sd`` is
+    the sample standard deviation over the seeds (ddof=1; 0 with one seed). Rows and keys
+    are those of the first seed; non-numeric entries are skipped."""
+    seeds = list(per_seed)
+    out = {}
+    for row, first in per_seed[seeds[0]].items():
+        if not isinstance(first, dict):
+            continue
+        out[row] = {}
+        for key, v0 in first.items():
+            if isinstance(v0, bool) or not isinstance(v0, int | float | np.number):
+                continue
+            v = np.array([per_seed[s][row][key] for s in seeds], float)
+            sd = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+            out[row][key] = {"mean": float(v.mean()), "sd": sd, "values": v.tolist()}
+    return out
+
+
+def pm(stat: dict, digits: int = 3, sign: bool = False) -> str:
+    """``{"mean", "sd"}`` -> "0.123 ± 0.004" (``sign``: "+1.2 ± 0.3")."""
+    f = f"{{:{'+' if sign else ''}.{digits}f}}"
+    return f"{f.format(stat['mean'])} ± {stat['sd']:.{digits}f}"
+
+
+def yardsticks(train: Annotations, test: Annotations, train_masks, test_masks) -> dict:
+    """Trivial predictors the networks must beat: the mAE (m) of predicting every test
+    person at the training set's mean distance, and the mIoU of marking every pixel with
+    the training set's majority class. masks (N, H, W) with 1 = free."""
+    from perceptlab.metrics import miou
+
+    majority = int(np.mean(train_masks) >= 0.5)
+    return {
+        "mae_mean_predictor": mae(test.distance, np.full(len(test), train.distance.mean())),
+        "miou_majority_class": miou(np.full_like(test_masks, majority), test_masks),
+        "majority_class": majority,
+    }
+
+
+LOC_COLUMNS = {"mae": "mAE all", "max_ae": "maxAE all", "mae_0_3m": "mAE 0-3 m",
+               "max_ae_0_3m": "maxAE 0-3 m", "mae_3m_plus": "mAE >3 m",
+               "max_ae_3m_plus": "maxAE >3 m", "r2": "R2", "slope": "slope"}  # fmt: skip
+LOC_MODELS = {"monoloco": "MonoLoco-like", "ours": "ours (refiner on out-of-fold inputs)",
+              "ours_in_sample": "ours, refiner on in-sample inputs"}  # fmt: skip
+
+
+def table1_rows(loc_sum: dict, paper_table1: dict) -> list[dict]:
+    """Table 1 rows: each localizer's numbers as mean ± sd over the seeds, then the
+    paper's. ``loc_sum``: :func:`mean_spread` of :func:`localization_runs` per seed."""
+    rows = []
+    for k, name in LOC_MODELS.items():
+        if k in loc_sum:
+            rows.append({"method": name, **{c: pm(loc_sum[k][q]) for q, c in LOC_COLUMNS.items()}})
+    for k, name in (("monoloco", "paper MonoLoco"), ("ours", "paper ours")):
+        rows.append({"method": name, **{c: paper_table1[k][q] for q, c in LOC_COLUMNS.items()}})
+    return rows
+
+
+def refiner_rows(loc_runs: dict) -> list[dict]:
+    """Before / after of the refiner's training inputs: the mAE of the baseline distances
+    it was trained on and the test mAE of its refined distances, per seed and as mean ± sd
+    (the baseline's own test mAE is what it meets at test time)."""
+    seeds = list(loc_runs)
+
+    def cells(values):
+        v = np.asarray(values, float)
+        sd = v.std(ddof=1) if len(v) > 1 else 0.0
+        return {"mean ± sd": pm({"mean": v.mean(), "sd": sd}),
+                "per seed": " / ".join(f"{x:.3f}" for x in v)}  # fmt: skip
+
+    r = loc_runs
+    return [
+        {"quantity": "baseline distances at test time, mAE (m)",
+         **cells([r[s]["monoloco"]["mae"] for s in seeds])},
+        {"quantity": "before: refiner trained on in-sample baseline distances (their mAE)",
+         **cells([r[s]["train_mae"]["in_sample"] for s in seeds])},
+        {"quantity": "before: refined test mAE (m)",
+         **cells([r[s]["ours_in_sample"]["mae"] for s in seeds])},
+        {"quantity": "after: refiner trained on out-of-fold baseline distances (their mAE)",
+         **cells([r[s]["train_mae"]["out_of_fold"] for s in seeds])},
+        {"quantity": "after: refined test mAE (m)", **cells([r[s]["ours"]["mae"] for s in seeds])},
+    ]  # fmt: skip
+
+
+def metrics_record(ev: dict, results: dict, loc_runs: dict, by_range, agree, gt_gap, gaps,
+                   train: Annotations, test: Annotations) -> dict:  # fmt: skip
+    """The metrics.json block of notebook 06: means (and spreads, per-seed values) of
+    every table, the yardsticks, the localization by range, the data checks."""
+
+    def means(block):
+        return {k: v["mean"] for k, v in block.items()}
+
+    loc, t3 = ev["loc"], ev["t3"]
+    return {
+        "localization": {k: means(loc[k]) for k in LOC_MODELS if k in loc},
+        "localization_spread": loc,
+        "refiner_training_inputs_mae": {s: r["train_mae"] for s, r in loc_runs.items()},
+        "free_space": means(ev["fs"]),
+        "free_space_spread": ev["fs"],
+        "balancing": {m: means(t3[m]) for m in ev["methods"]},
+        "balancing_spread": {m: t3[m] for m in ev["methods"]},
+        "single_task": means(t3["single-task"]),
+        "delta_mtl_per_seed": {m: t3[m]["delta_mtl"]["values"] for m in ev["methods"]},
+        "curves": {k: {c: v for c, v in r.items() if c.startswith("curve")}
+                   for k, r in results.items()},
+        "fast_path": next(iter(results.values()))["fast_path"],
+        "cpu_s_per_network": {k: r["cpu_s"] for k, r in results.items()},
+        "yardsticks": ev["yard"],
+        "localization_by_range": by_range,
+        "cost": {k: ev["cost"][k] for k in ("params_single_sum", "params_multi",
+                                            "latency_single_sum_ms", "latency_multi_ms")},
+        "data": {"train_detections": len(train), "test_detections": len(test),
+                 "validated_depth_agreement": agree,
+                 "gt_cluster_gap_median_m": float(np.median(gt_gap)),
+                 "batch_attention_gap_m": gaps["batch"],
+                 "person_attention_gap_m": gaps["person"]},
+    }  # fmt: skip

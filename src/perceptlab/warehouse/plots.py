@@ -159,3 +159,47 @@ def figure_fusion(rgb, grid, extent, people_xy, truth_xy=None):
     ax[1].legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     return fig
+
+
+def figure_curves(results: dict, methods, seeds, steps_per_epoch: int):
+    """Training curves of Table 3: train loss per epoch of the single-task keypoint and
+    free-space networks (one line per seed), and the keypoint and free-space losses of
+    every multi-task network (mean over seeds). ``results``: job key -> run result."""
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
+    for s in seeds:
+        for ax, task in zip(axes[:2], ("keypoints", "free_space")):
+            c = results[f"{task}_s{s}"]["curve"]
+            ax.plot(steps_per_epoch * (1 + np.arange(len(c))), c, marker="o", label=f"seed {s}")
+    for ax, title in zip(axes[:2], ("single-task keypoint loss", "single-task free-space loss")):
+        ax.set(title=title, xlabel="step", ylabel="train loss (epoch mean)")
+        ax.legend(fontsize=7)
+    cmap = plt.get_cmap("tab10")
+    for i, m in enumerate(methods):
+        kp = np.mean([results[f"multi_{m}_s{s}"]["curve_keypoints"] for s in seeds], 0)
+        axes[2].plot(steps_per_epoch * (1 + np.arange(len(kp))), kp, color=cmap(i), label=m)
+    kp1 = np.mean([results[f"keypoints_s{s}"]["curve"] for s in seeds], 0)
+    x = steps_per_epoch * (1 + np.arange(len(kp1)))
+    axes[2].plot(x, kp1, "k--", lw=2, label="single-task")
+    axes[2].set(title="keypoint loss, mean over seeds", xlabel="step", ylabel="train loss")
+    axes[2].legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def figure_table3(summary: dict, methods, paper_delta: dict):
+    """Delta_MTL (%) per method: our mean over seeds with +- one standard deviation and
+    every seed's value, beside the paper's number."""
+    fig, ax = plt.subplots(figsize=(9, 3.4))
+    x = np.arange(len(methods))
+    d = [summary[m]["delta_mtl"] for m in methods]
+    ax.bar(x - 0.2, [v["mean"] for v in d], 0.4, yerr=[v["sd"] for v in d], capsize=3,
+           color="tab:blue", label="ours: mean +- sd over seeds")  # fmt: skip
+    for i, v in enumerate(d):
+        ax.plot(np.full(len(v["values"]), i - 0.2), v["values"], "k.", ms=4)
+    ax.bar(x + 0.2, [paper_delta[m] for m in methods], 0.4, color="tab:gray", label="paper")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xticks(x, methods, rotation=30)
+    ax.set(ylabel="Delta_MTL (%)", title="Table 3: Delta_MTL against the single-task networks")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

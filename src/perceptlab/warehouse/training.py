@@ -141,8 +141,14 @@ def train_network(
     seed: int = 0,
     checkpoint_dir=None,
     progress: bool = False,
+    fast=None,
+    history: list | None = None,
 ) -> nn.Module:
     """Train ``task`` in {"keypoints", "free_space", "multi"} and return the network.
+
+    ``fast``: a :class:`perceptlab.accel.FastPath` (None: eager fp32); the forward passes
+    run under its autocast. ``history``: a list that receives fit's per-epoch records
+    (train loss, per-task losses and weights of a multi-task net), for the curves.
 
     Adam (the paper: lr 1e-4, 300 epochs, halved every 100; here a larger rate and a
     handful of epochs, halved after two thirds, to fit a CPU budget). ``method`` is the
@@ -182,27 +188,36 @@ def train_network(
         checkpoint_dir=checkpoint_dir,
         progress=progress,
         desc=f"{task}:{method}" if task == "multi" else task,
+        fast=fast,
     )
+
+    def done(res):
+        if history is not None:
+            history.extend(res.history)
+        return res.model.net
+
     if task == "keypoints":
 
         def loss_fn(m, batch, device):
             return keypoint_loss(m.net(batch["kp_images"], batch["boxes"]), batch)
 
-        return fit(model, loader, loss_fn=loss_fn, **kw).model.net
+        return done(fit(model, loader, loss_fn=loss_fn, **kw))
     if task == "free_space":
 
         def loss_fn(m, batch, device):
             return free_space_loss(m.net(batch["seg_images"]), batch)
 
-        return fit(model, loader, loss_fn=loss_fn, **kw).model.net
+        return done(fit(model, loader, loss_fn=loss_fn, **kw))
 
     def task_losses(m, batch, device):
         kp = keypoint_loss(m.net.keypoint_heatmaps(batch["kp_images"], batch["boxes"]), batch)
         seg = free_space_loss(m.net.segment(batch["seg_images"]), batch)
         return [kp, seg]
 
-    step = weighting_step_fn(weighting, task_losses, lambda m: list(m.net.backbone.parameters()))
-    return fit(model, loader, loss_fn=None, step_fn=step, **kw).model.net
+    step = weighting_step_fn(
+        weighting, task_losses, lambda m: list(m.net.backbone.parameters()), fast=fast
+    )
+    return done(fit(model, loader, loss_fn=None, step_fn=step, **kw))
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -236,17 +251,22 @@ def free_space_metrics(pred: np.ndarray, true: np.ndarray) -> dict:
 
 
 @torch.no_grad()
-def predict_keypoints(heatmaps, fs: FrameSet, n_annotations: int) -> np.ndarray:
+def predict_keypoints(
+    heatmaps, fs: FrameSet, n_annotations: int, batch_size: int = 16
+) -> np.ndarray:
     """Network keypoints (n_annotations, 17, 3) in original pixels for every annotation of
-    the split; ``heatmaps(images, boxes)`` -> logits (R, 17, h, w)."""
+    the split; ``heatmaps(images, boxes)`` -> logits (R, 17, h, w), ``batch_size`` frames
+    per forward pass (eval mode: the result does not depend on it)."""
     out = np.zeros((n_annotations, 17, 3))
     sx, sy = fs.scale
-    for f in fs.keypoint_frames:
-        idx, boxes, _ = fs.people[f]
-        kp = decode_heatmaps(heatmaps(fs.images[f : f + 1], [boxes]), boxes).numpy()
+    frames = fs.keypoint_frames
+    for i in range(0, len(frames), batch_size):
+        chunk = frames[i : i + batch_size]
+        boxes = [fs.people[f][1] for f in chunk]
+        kp = decode_heatmaps(heatmaps(fs.images[chunk], boxes), torch.cat(boxes)).float().numpy()
         kp[..., 0] /= sx
         kp[..., 1] /= sy
-        out[idx] = kp
+        out[np.concatenate([fs.people[f][0] for f in chunk])] = kp
     return out
 
 
