@@ -51,6 +51,48 @@ def run(quick: bool = False) -> dict:
         out[name] = measure_latency(lambda n=net, a=args: n(*a), warmup=2, repeats=reps * 3)[
             "median_ms"
         ]
+    out.update(training_step_ms(reps))
     out["input"] = "160x120 network input, batch 1, CPU"
     out["threads"] = torch.get_num_threads()
+    return out
+
+
+def training_step_ms(repeats: int = 4, batch_size: int = 8) -> dict:
+    """CPU time (ms) of one multi-task training step (a batch of 8 frames per task, equal
+    weights, Adam) on each precision path of :mod:`perceptlab.accel`: fp32 NCHW, fp32
+    channels_last, bf16 autocast (NCHW and channels_last). Notebook 06 trains in fp32:
+    on this CPU's MobileNetV3-Small the bf16 path measured slower (the casts around the
+    many small depthwise convolutions cost more than the bf16 matmuls save)."""
+    from perceptlab.accel import FastPath
+    from perceptlab.warehouse.models import MultiTaskNet
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(batch_size, 3, 120, 160, generator=g)
+    masks = (torch.rand(batch_size, 120, 160, generator=g) > 0.5).long()
+    boxes = [torch.tensor([[40.0, 20.0, 70.0, 100.0]])] * batch_size
+    out = {}
+    for label, fp in (("fp32", FastPath()), ("fp32_channels_last", FastPath("fp32", True)),
+                      ("bf16", FastPath("bf16", False)),
+                      ("bf16_channels_last", FastPath("bf16", True))):  # fmt: skip
+        if fp.precision == "bf16" and not torch.backends.mkldnn.is_available():
+            continue
+        torch.manual_seed(0)
+        net = fp.prepare(MultiTaskNet().train())
+        opt = torch.optim.Adam(net.parameters(), 1e-3)
+
+        def step(net=net, opt=opt, fp=fp):
+            opt.zero_grad()
+            with fp.autocast():
+                seg, heat = net(fp.inputs(x), boxes)
+                loss = torch.nn.functional.cross_entropy(seg.float(), masks) + heat.float().mean()
+            loss.backward()
+            opt.step()
+
+        step()
+        times = []
+        for _ in range(repeats):
+            t = time.process_time()
+            step()
+            times.append(time.process_time() - t)
+        out[f"multi_task_train_step_{label}_cpu_ms"] = float(np.median(times) * 1e3)
     return out
