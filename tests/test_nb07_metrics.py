@@ -37,7 +37,7 @@ def test_nb07_metric_keys_and_ranges(record):
 
 def test_nb07_table_and_claims(record):
     qty = {row["quantity"] for row in record["table"]}
-    assert {"ST-GCN validation accuracy", "head pose MAE", "Figure 5.7 overall accuracy (%)"} <= qty
+    assert {"ST-GCN validation top-1", "head pose MAE", "Figure 5.7 overall accuracy (%)"} <= qty
     claims = {c["claim"][:30]: c for c in record["claims"]}
     assert any(c["reproduced"] is False and "Figure 5.7" in c["claim"] for c in claims.values())
     assert record["data"] == "stub"

@@ -207,7 +207,7 @@ def test_benign_variants_are_accepted(tmp_path):
 def test_body25_dataset_without_ids_is_tracked(tmp_path):
     rng = np.random.default_rng(5)
     cap = simulate(["walking", "standing"], rng, 6, spread=2.5, distance=(3.0, 6.0))
-    write_dataset(tmp_path, [("s0", "scene", cap)], layout="BODY_25", person_ids=False)
+    write_dataset(tmp_path, [("s0", "scene", cap)], layout="BODY_25", anonymous_splits=("scene",))
     frame = json.loads((tmp_path / "s0" / frame_name("s0", 0)).read_text())
     assert {p["person_id"][0] for p in frame["people"]} == {-1}
     assert len(frame["people"][0]["pose_keypoints_2d"]) == 75

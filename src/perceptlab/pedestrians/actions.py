@@ -124,12 +124,14 @@ def train_action_model(
     seed: int = 0,
     device: str = "cpu",
     progress: bool = True,
+    fast=None,
 ):
     """Train ST-GCN through :func:`perceptlab.train.fit` (checkpoint and resume come with
     it) with ``optimizer`` "sgd" (Nesterov momentum 0.9, as Yan et al.) or "adam"
     (AdamW, quicker to converge in a short run), a cosine schedule and gradient-norm
     clipping at ``grad_clip``; the epoch with the best validation accuracy is kept.
-    ``train``/``val`` are (X, y) arrays. -> FitResult."""
+    ``train``/``val`` are (X, y) arrays; ``fast`` a :class:`perceptlab.accel.FastPath`
+    (bf16 autocast of the forward pass where the CPU has it). -> FitResult."""
     torch.manual_seed(seed)
     if optimizer == "sgd":
         opt = torch.optim.SGD(
@@ -156,6 +158,7 @@ def train_action_model(
         device=device,
         progress=progress,
         desc="ST-GCN",
+        fast=fast,
     )
 
 

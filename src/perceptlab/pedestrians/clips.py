@@ -61,18 +61,20 @@ def write_dataset(
     items: list[tuple[str, str, Capture]],
     config: dict | None = None,
     layout: str = "COCO-18",
-    person_ids: bool = True,
+    anonymous_splits: tuple[str, ...] = (),
 ) -> Path:
     """Write captures ``(clip_id, split, capture)`` as OpenPose JSON clips plus the index.
 
     ``layout``: "COCO-18" or "BODY_25" (OpenPose's default model, see
-    :func:`~perceptlab.pedestrians.formats.to_body25`). ``person_ids`` False writes -1
-    for everybody, as OpenPose does without a tracker. The index is written last, so a
+    :func:`~perceptlab.pedestrians.formats.to_body25`). Clips of ``anonymous_splits`` get
+    ``person_id`` -1 for everybody, as OpenPose writes without a tracker (their label is
+    then clip-wide, given when all people share one). The index is written last, so a
     folder whose ``dataset.json`` exists is complete.
     """
     root = Path(root)
     index = []
     for cid, split, cap in items:
+        person_ids = split not in anonymous_splits
         for t in range(cap.keypoints.shape[0]):
             ids = cap.person_ids if person_ids else None
             write_frame(root / cid / frame_name(cid, t), cap.keypoints[t], ids, layout)

@@ -177,7 +177,7 @@ def centroid(kp: np.ndarray) -> np.ndarray:
 
 
 def stack_tracks(
-    frames: list[tuple[list[int], np.ndarray]], max_missed: int = 5, min_similarity: float = 0.1
+    frames: list[tuple[list[int], np.ndarray]], max_missed: int = 5
 ) -> tuple[list[int], np.ndarray]:
     """Stack frames into (T, P, 18, 3) tracks. People with ids >= 0 keep them; untracked
     people (id -1, OpenPose's default) get ids from a :class:`PoseTracker` (global
@@ -185,7 +185,7 @@ def stack_tracks(
     numbered after the largest given id."""
     tracks: dict[int, dict[int, np.ndarray]] = {}
     next_id = max([i for ids, _ in frames for i in ids] + [-1]) + 1
-    tracker = PoseTracker(max_missed, min_similarity, first_id=next_id)
+    tracker = PoseTracker(max_missed, first_id=next_id)
     for t, (ids, kps) in enumerate(frames):
         anon = [j for j, pid in enumerate(ids) if pid < 0]
         given = tracker.update(kps[anon]) if anon else []

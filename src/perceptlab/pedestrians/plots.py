@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perceptlab.pedestrians.graph import EDGES, SUBSETS, spatial_partitions
+from perceptlab.pedestrians.graph import EDGES, REFERENCE_EDGES, SUBSETS, partitions
 from perceptlab.pedestrians.headpose import gaze_segment
 from perceptlab.sim.body import OPENPOSE18, BodyPose, BodyShape, body_joints, keypoints
 
@@ -19,26 +19,27 @@ def template_skeleton() -> np.ndarray:
     return np.stack([kp[:, 1], -kp[:, 2]], 1)
 
 
-def draw_skeleton(ax, xy: np.ndarray, conf=None, color="0.3", lw=1.5, ms=3):
+def draw_skeleton(ax, xy: np.ndarray, conf=None, color="0.3", lw=1.5, ms=3, edges=EDGES):
     """Bones and joints of one OpenPose-18 skeleton (18, 2); joints with conf 0 are skipped."""
     seen = np.ones(18, bool) if conf is None else np.asarray(conf) > 0
-    for a, b in EDGES:
+    for a, b in edges:
         if seen[a] and seen[b]:
             ax.plot(xy[[a, b], 0], xy[[a, b], 1], "-", color=color, lw=lw)
     ax.plot(xy[seen, 0], xy[seen, 1], "o", color=color, ms=ms)
 
 
-def plot_partitions(roots=(3, 12)):
+def plot_partitions(roots=(3, 12), layout: str = "yan"):
     """Figure 4.9 (spatial configuration partitioning): the skeleton with the neck as
     centre and the three subsets around example roots, and the three normalised
-    adjacency matrices."""
+    adjacency matrices of ``layout`` (see :mod:`.graph`)."""
     import matplotlib.pyplot as plt
 
-    A = spatial_partitions()
+    A = partitions(layout)
+    names = SUBSETS if layout == "yan" else ("root", "as far or farther", "nearer")
     xy = template_skeleton()
     fig = plt.figure(figsize=(12, 4.2))
     ax = fig.add_subplot(1, 4, 1)
-    draw_skeleton(ax, xy, color="0.75")
+    draw_skeleton(ax, xy, color="0.75", edges=EDGES if layout == "yan" else REFERENCE_EDGES)
     ax.plot(*xy[1], "*", color="k", ms=16, label="centre (neck)")
     for r in roots:
         for k in range(3):
@@ -52,16 +53,16 @@ def plot_partitions(roots=(3, 12)):
                     mew=2,
                 )
     for k in range(3):
-        ax.plot([], [], "o", color=_SUBSET_COLORS[k], label=SUBSETS[k])
+        ax.plot([], [], "o", color=_SUBSET_COLORS[k], label=names[k])
     ax.set_aspect("equal")
     ax.invert_yaxis()  # image-like: y down
     ax.axis("off")
     ax.legend(loc="lower center", fontsize=8, ncol=2, bbox_to_anchor=(0.5, -0.2))
-    ax.set_title("spatial configuration\n(roots: r_elb, l_knee)", fontsize=9)
+    ax.set_title(f"{layout} graph\n(roots: r_elb, l_knee)", fontsize=9)
     for k in range(3):
         ax = fig.add_subplot(1, 4, k + 2)
         ax.imshow(A[k], cmap="viridis", vmin=0, vmax=A.max())
-        ax.set_title(f"A[{k}]: {SUBSETS[k]}", fontsize=9)
+        ax.set_title(f"A[{k}]: {names[k]} ({int((A[k] > 0).sum())} non-zeros)", fontsize=9)
         ax.set_xlabel("root w")
         ax.set_ylabel("neighbour v")
         ax.set_xticks(range(0, 18, 3))

@@ -92,16 +92,29 @@ class PoseTracker:
     """Frame-by-frame identities for anonymous skeletons (see the module docstring).
 
     ``max_missed``: frames a track lives on without a detection. ``min_similarity``: the
-    least OKS for a link (below it the detection starts a new track). ``first_id``: the
-    first identity handed out.
+    least OKS for a link (below it the detection starts a new track). ``area_scale``:
+    the OKS scale is this times the larger box area (COCO's 1 scores one pose estimate
+    against a label; frame-to-frame motion needs a wider tolerance). ``first_id``: the
+    first identity handed out. The defaults (4, 0.05) were chosen on twin scenes drawn
+    with seed 100 (IDF1 at 3.3 fps: area_scale 1: 0.82, 4: 0.95, 16: 0.96; min_similarity
+    0.05 to 0.2 cost up to 0.11); notebook 07 reports on other draws.
     """
 
-    def __init__(self, max_missed: int = 5, min_similarity: float = 0.1, first_id: int = 0):
+    def __init__(
+        self,
+        max_missed: int = 5,
+        min_similarity: float = 0.05,
+        first_id: int = 0,
+        area_scale: float = 4.0,
+    ):
         if max_missed < 0:
             raise ValueError(f"max_missed must be >= 0, got {max_missed}")
         if not 0.0 <= min_similarity < 1.0:
             raise ValueError(f"min_similarity must be in [0, 1), got {min_similarity}")
+        if not area_scale > 0:
+            raise ValueError(f"area_scale must be > 0, got {area_scale}")
         self.max_missed, self.min_similarity = int(max_missed), float(min_similarity)
+        self.area_scale = float(area_scale)
         self.next_id = int(first_id)
         self.tracks: list[_Track] = []
 
@@ -112,7 +125,7 @@ class PoseTracker:
         for i, tr in enumerate(self.tracks):
             pred = tr.predicted()
             for j, det in enumerate(people):
-                area = max(tr.area, box_area(det))
+                area = self.area_scale * max(tr.area, box_area(det))
                 sim[i, j] = keypoint_similarity(pred, det, area)
         ids = [-1] * len(people)
         matched_tracks: set[int] = set()
