@@ -94,7 +94,7 @@ def test_frames_are_ordered_by_number_not_text(tmp_path):
 def test_duplicate_frame_numbers_are_rejected(tmp_path):
     write_frame(tmp_path / "a_000000000001_keypoints.json", _people(1))
     write_frame(tmp_path / "b_1_keypoints.json", _people(1))
-    with pytest.raises(ValueError, match=r"keypoints.json:1: frame number 1 also belongs to"):
+    with pytest.raises(ValueError, match=r"keypoints.json: frame number 1 also belongs to"):
         read_clip(tmp_path)
 
 
@@ -164,7 +164,7 @@ def test_keypoints_far_outside_the_image_are_rejected(tmp_path):
     idx = _dataset(tmp_path)
     idx["image_size"] = [64, 48]  # the clips were made at 640 x 480
     (tmp_path / "dataset.json").write_text(json.dumps(idx))
-    with pytest.raises(ValueError, match=r"c\d:0: frame 0, person 0, keypoint \d+ at .* outside"):
+    with pytest.raises(ValueError, match=r"c\d: frame 0, person 0, keypoint \d+ at .* outside"):
         load_dataset(tmp_path)
 
 

@@ -89,12 +89,12 @@ def test_folder_checks_the_label_file(tmp_path):
     lab.write_text(
         json.dumps({"abc": {"has_skeleton": True, "label": "walking", "label_index": 3}})
     )
-    with pytest.raises(ValueError, match=r"abc.json:1: .*disagrees with labels.json"):
+    with pytest.raises(ValueError, match=r"abc.json: label .*disagrees with labels.json"):
         read_kinetics_folder(tmp_path / "v", lab)
     lab.write_text(json.dumps({"abc": {"has_skeleton": False, "label": "x", "label_index": 3}}))
     assert read_kinetics_folder(tmp_path / "v", lab) == []  # no skeleton: skipped
     lab.write_text(json.dumps({"zzz": {"has_skeleton": True, "label": "x", "label_index": 3}}))
-    with pytest.raises(ValueError, match="abc.json:1: clip is not listed"):
+    with pytest.raises(ValueError, match="abc.json: clip is not listed"):
         read_kinetics_folder(tmp_path / "v", lab)
     lab.write_text(json.dumps({"abc": {"label": "walking", "label_index": 2}}))
     with pytest.raises(ValueError, match=r"labels.json:1: entry 'abc' lacks 'has_skeleton'"):

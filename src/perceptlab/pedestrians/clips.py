@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perceptlab.io import write_json
+from perceptlab.io import MissingFileError, cached_dir, write_json
 from perceptlab.pedestrians.formats import (
     data_error,
     frame_name,
@@ -195,7 +195,7 @@ def _check_keypoints(folder: Path, kp: np.ndarray, image_size) -> None:
         t, p, j = (int(v) for v in np.argwhere(out)[0])
         raise data_error(
             folder,
-            0,
+            None,
             f"frame {t}, person {p}, keypoint {j} at ({x[t, p, j]:.1f}, {y[t, p, j]:.1f}) px "
             f"lies far outside the {w} x {h} image of dataset.json",
         )
@@ -245,7 +245,7 @@ def load_dataset(root) -> tuple[dict, list[Clip]]:
     root = Path(root)
     path = root / "dataset.json"
     if not path.exists():
-        raise FileNotFoundError(f"{path}: no dataset index (see perceptlab.pedestrians.clips)")
+        raise MissingFileError(path, None, "no dataset index (see perceptlab.pedestrians.clips)")
     meta, text = read_json(path)
     _check_index(path, meta, text)
     clips = []
@@ -318,20 +318,18 @@ class TwinSource(OpenPoseJsonSource):
 
     def is_current(self) -> bool:
         idx = self.root / "dataset.json"
-        return idx.exists() and json.loads(idx.read_text()).get("config") == self.config
+        try:
+            return idx.exists() and json.loads(idx.read_text()).get("config") == self.config
+        except (OSError, ValueError):
+            return False
 
     def load(self) -> tuple[dict, list[Clip]]:
-        if not self.is_current():
-            import shutil
-            import tempfile
-
-            self.root.parent.mkdir(parents=True, exist_ok=True)
-            tmp = Path(tempfile.mkdtemp(prefix=".pedestrians.", dir=self.root.parent))
-            try:
-                write_dataset(tmp, generate_twin(self.config, self.progress), self.config)
-                if self.root.exists():
-                    shutil.rmtree(self.root)
-                tmp.rename(self.root)
-            finally:
-                shutil.rmtree(tmp, ignore_errors=True)
+        # built in a temporary sibling and swapped in whole; a changed config or an
+        # unreadable index rebuilds
+        cached_dir(
+            self.root,
+            self.config,
+            lambda tmp: write_dataset(tmp, generate_twin(self.config, self.progress), self.config),
+            check=lambda root: self.is_current(),
+        )
         return load_dataset(self.root)

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perceptlab.io import write_text
+from perceptlab.io import DataError, read_text, write_text
 from perceptlab.pedestrians.tracking import PoseTracker
 
 N_KEYPOINTS = 18
@@ -82,23 +82,17 @@ def write_frame(path, people: np.ndarray, person_ids=None, layout: str = "COCO-1
     return write_text(path, format_frame(people, person_ids, layout))
 
 
-def data_error(path, line, message: str) -> Exception:
-    """The error for bad data: ``perceptlab.io.DataError`` where it exists, else a
-    ValueError, both reading ``path:line: message``."""
-    try:
-        from perceptlab.io import DataError
-    except ImportError:
-        return ValueError(f"{path}:{line}: {message}")
+def data_error(path, line, message: str) -> DataError:
+    """The error for bad data, reading ``path:line: message`` (line None: ``path: message``)."""
     return DataError(path, line, message)
 
 
 def read_json(path) -> tuple[object, str]:
-    """Parse a JSON file -> (document, text); bad UTF-8 or JSON raise naming file and line."""
+    """Parse a JSON file -> (document, text), by :func:`perceptlab.io.read_text`'s encoding
+    policy (UTF-8, BOM dropped; binary or non-UTF-8 named); invalid JSON raises naming file
+    and line. NaN and Infinity literals parse, so that the caller can name the field."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise data_error(path, 1, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    text = read_text(path)
     try:
         return json.loads(text), text
     except json.JSONDecodeError as exc:
@@ -214,12 +208,12 @@ def frame_files(folder) -> list[tuple[int, Path]]:
     for f in folder.glob("*_keypoints.json"):
         m = FRAME_NUMBER.search(f.name)
         if m is None:
-            raise data_error(f, 1, "no frame number before '_keypoints.json' in the file name")
+            raise data_error(f, None, "no frame number before '_keypoints.json' in the file name")
         out.append((int(m.group(1)), f))
     out.sort()
     for (a, fa), (b, fb) in zip(out, out[1:]):
         if a == b:
-            raise data_error(fb, 1, f"frame number {b} also belongs to {fa.name}")
+            raise data_error(fb, None, f"frame number {b} also belongs to {fa.name}")
     return out
 
 
@@ -234,7 +228,7 @@ def read_clip(folder, max_missed: int = 5) -> tuple[list[int], np.ndarray]:
     folder = Path(folder)
     files = frame_files(folder)
     if not files:
-        raise data_error(folder, 0, "no *_keypoints.json frames (OpenPose --write_json output)")
+        raise data_error(folder, None, "no *_keypoints.json frames (OpenPose --write_json output)")
     first, last = files[0][0], files[-1][0]
     read = {n: read_frame(f) for n, f in files}
     gaps = [n for n in range(first, last + 1) if n not in read]

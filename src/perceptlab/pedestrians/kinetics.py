@@ -152,18 +152,20 @@ def read_kinetics_folder(folder, label_json) -> list[KineticsClip]:
     files = {p.stem: p for p in folder.glob("*.json")}
     extra = sorted(set(files) - set(labels))
     if extra:
-        raise data_error(files[extra[0]], 1, f"clip is not listed in {label_json}")
+        raise data_error(files[extra[0]], None, f"clip is not listed in {label_json}")
     clips = []
     for cid, entry in labels.items():
         if not entry["has_skeleton"]:
             continue
         if cid not in files:
-            raise data_error(label_json, 1, f"clip {cid!r} has no file {folder / (cid + '.json')}")
+            raise data_error(
+                label_json, None, f"clip {cid!r} has no file {folder / (cid + '.json')}"
+            )
         clip = read_kinetics_clip(files[cid])
         if (clip.label, clip.label_index) != (entry["label"], entry["label_index"]):
             raise data_error(
                 files[cid],
-                1,
+                None,
                 f"label {clip.label!r} / label_index {clip.label_index} disagrees with "
                 f"{label_json.name}: {entry['label']!r} / {entry['label_index']}",
             )
@@ -182,7 +184,7 @@ def load_kinetics_dataset(root) -> dict[str, list[KineticsClip]]:
     whose label file is absent is empty)."""
     root = Path(root)
     if not is_kinetics_dataset(root):
-        raise data_error(root, 0, "no kinetics_train_label.json or kinetics_val_label.json")
+        raise data_error(root, None, "no kinetics_train_label.json or kinetics_val_label.json")
     out = {}
     for s in SPLITS:
         lab = root / f"kinetics_{s}_label.json"
