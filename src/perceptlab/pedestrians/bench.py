@@ -4,12 +4,14 @@ The thesis's experiment (sections 5.1, 5.5, Figure 5.8) on our pipeline, from ke
 on (no pose estimator here): ST-GCN per pedestrian, one forward pass each vs all in one
 batch, with head pose and distances, 20-frame tracks, random weights (speed does not
 depend on them), on the CPU with one thread (on a shared machine two OpenMP threads ran
-ten times slower than one; set ``threads`` for an idle one).
+ten times slower than one; set ``threads`` for an idle one). Also the pose tracker's
+frames/s for the same crowds (one global assignment per frame).
 """
 
 from __future__ import annotations
 
 from perceptlab.pedestrians.pipeline import build_frame, build_models, run_pipeline
+from perceptlab.pedestrians.tracking import track_frames
 from perceptlab.profiling.timing import measure_latency
 
 
@@ -31,4 +33,11 @@ def run(quick: bool = False, threads: int = 1) -> dict:
                 key = f"{size}_{n}_pedestrians_{'batched' if batched else 'one_by_one'}"
                 out[f"{key}_fps"] = round(1e3 / lat["median_ms"], 2)
                 out[f"{key}_median_ms"] = round(lat["median_ms"], 2)
+    for n in (1, 5, 9):
+        frame, _, _ = build_frame(n, seed=n)
+        frames = list(frame.transpose(1, 0, 2, 3))  # (T, P, 18, 3): one entry per frame
+        lat = measure_latency(
+            lambda f=frames: track_frames(f), warmup=1, repeats=3 if quick else 10, threads=threads
+        )
+        out[f"tracker_{n}_pedestrians_fps"] = round(len(frames) * 1e3 / lat["median_ms"], 1)
     return out
