@@ -20,13 +20,21 @@ TASK_METRIC = {
 
 
 @torch.no_grad()
-def predict(model, data, device="cpu", batch_size: int = 256) -> dict[str, np.ndarray]:
+def predict(model, data, device="cpu", batch_size: int = 256, fast=None) -> dict[str, np.ndarray]:
     """Network outputs of every sample: person probability (N,), posture class (N,) and
-    probabilities (N, 3), orientation in degrees [0, 360) (N,), for the model's tasks."""
+    probabilities (N, 3), orientation in degrees [0, 360) (N,), for the model's tasks.
+    ``fast``: a :class:`perceptlab.accel.FastPath` to run the forward passes on (default
+    fp32); the outputs are turned to fp32 before any arithmetic."""
     model.eval()
     parts: dict[str, list] = {}
     for b in eval_batches(data, batch_size):
-        out = model(b["x"].to(device))
+        x = b["x"].to(device)
+        if fast is None:
+            out = model(x)
+        else:
+            with fast.autocast():
+                out = model(fast.inputs(x))
+        out = {k: v.float() for k, v in out.items()}
         if "person" in out:
             parts.setdefault("person_prob", []).append(torch.softmax(out["person"], 1)[:, 1])
         if "posture" in out:

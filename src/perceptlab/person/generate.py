@@ -55,17 +55,21 @@ class TwinConfig:
     min_distance: float = 1.0
     max_distance: float = 10.0
     n_frames: int = 12  # full frames (test persons, supermarket)
-    version: int = 2  # bump when the generator changes (2: limbs abduct outward)
+    # bump when the generator changes (2: limbs abduct outward; 3: face, hair, clothing,
+    # walking strides in the orientation part, flying pixels)
+    version: int = 3
 
 
-# the full-profile twin of notebook 04 (sized for ~8 minutes on two CPU cores)
+# the full-profile twin of notebook 04, at learning scale: 24 orientation identities
+# (4 of them also in the multi-task part), ~3,000 orientation training patches, ~2,200
+# multi-task persons and ~1,000 non-persons over the six buildings
 FULL_CONFIG = TwinConfig(
     n_identities=12,
-    n_orientation_only=4,
+    n_orientation_only=20,
     n_shared=4,
-    per_posture=10,
-    per_orientation_person=25,
-    per_building=40,
+    per_posture=60,
+    per_orientation_person=215,
+    per_building=170,
     n_frames=12,
 )
 
@@ -83,79 +87,125 @@ def _identities(cfg: TwinConfig, rng):
     return shapes, split, mt_ids, or_ids
 
 
-def write_twin(out_dir, cfg: TwinConfig, progress: bool = False) -> dict:
-    """Generate the whole twin into ``out_dir`` (created); returns counts per part."""
+def _jobs(cfg: TwinConfig, mt_ids, or_ids) -> list[tuple[str, object, str | None]]:
+    jobs = [("mt", k, p) for k in mt_ids for p in POSTURES for _ in range(cfg.per_posture)]
+    jobs += [("or", k, "standing") for k in or_ids for _ in range(cfg.per_orientation_person)]
+    jobs += [("neg", b, None) for b in BUILDINGS for _ in range(cfg.per_building)]
+    return jobs
+
+
+def _render_job(out: Path, cfg: TwinConfig, shapes, split, i: int, job) -> str | None:
+    """Render and write sample ``i``; returns its count key ("mt/train", ...) or None.
+
+    Its random stream depends on (seed, i) only, so samples can be made in any order
+    and in any process and the twin is the same.
+    """
+    kind, who, posture = job
+    srng = np.random.default_rng([cfg.seed, i])
+    s = None
+    for _ in range(5):  # a few tries if the subject left the image
+        if kind == "neg":
+            s_split, kinds, _ = BUILDINGS[who]
+            s = object_sample(kinds[int(srng.integers(len(kinds)))], who, srng)
+        else:
+            spec = random_person(
+                who, shapes[who], posture, srng, cfg.min_distance, cfg.max_distance
+            )
+            occlude = kind == "mt" and srng.random() < cfg.occlude_p
+            s = person_sample(spec, srng, occlude=occlude, walking=kind == "or")
+            s_split = split[who]
+        if s is not None:
+            break
+    if s is None:
+        return None
+    base = f"{i:05d}_{10000 + i}"
+    if kind == "mt":
+        tape = f"p{who}_tape-{posture}-synthetic"
+        write_multitask_sample(
+            out / MT_DIR,
+            s_split,
+            f"person-{posture}",
+            tape,
+            base,
+            s.depth_mm,
+            s.mask,
+            s.box,
+            s.posture or "other",
+            extra={
+                "Person_ID": f"p{who}",
+                "Visible": s.info["visible"],
+                "Intrinsics": _intrinsics(),
+            },
+        )
+    elif kind == "or":
+        write_orientation_sample(
+            out / OR_DIR,
+            s_split,
+            who,
+            f"p{who}-synthetic-Kinect{i % 5}-{i}-Take1",
+            s.depth_mm,
+            s.mask,
+            s.box,
+            s.orientation_deg % 360.0,
+        )
+    else:
+        write_multitask_sample(
+            out / MT_DIR,
+            s_split,
+            f"non-person-{who}",
+            "tape-synthetic",
+            base,
+            s.depth_mm,
+            s.mask,
+            s.box,
+            "negative",
+            extra={"Object": s.info["kind"], "Intrinsics": _intrinsics()},
+        )
+    return f"{kind}/{s_split}"
+
+
+def _render_chunk(args) -> list[str | None]:
+    out, cfg, shapes, split, items = args
+    return [_render_job(out, cfg, shapes, split, i, job) for i, job in items]
+
+
+def write_twin(out_dir, cfg: TwinConfig, progress: bool = False, workers: int = 1) -> dict:
+    """Generate the whole twin into ``out_dir`` (created); returns counts per part.
+
+    ``workers`` > 1 renders the patches in that many processes (the result is the
+    same: every sample draws from its own seeded stream).
+    """
     from tqdm.auto import tqdm
 
     out = Path(out_dir)
     rng = np.random.default_rng(cfg.seed)
     shapes, split, mt_ids, or_ids = _identities(cfg, rng)
+    items = list(enumerate(_jobs(cfg, mt_ids, or_ids)))
+    chunks = [items[k : k + 50] for k in range(0, len(items), 50)]
+    args = [(out, cfg, shapes, split, c) for c in chunks]
+    bar = tqdm(total=len(items), desc="person twin", disable=not progress)
+    keys: list[str | None] = []
+    if workers > 1 and len(chunks) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        # fork: works from a notebook kernel and a script alike (spawn re-imports the
+        # caller's __main__); the workers only render with numpy, they never touch torch
+        ctx = mp.get_context("fork")
+        with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=ctx) as pool:
+            for part in pool.map(_render_chunk, args):
+                keys += part
+                bar.update(len(part))
+    else:
+        for a in args:
+            part = _render_chunk(a)
+            keys += part
+            bar.update(len(part))
+    bar.close()
     counts: dict[str, int] = {}
-    jobs = [("mt", k, p) for k in mt_ids for p in POSTURES for _ in range(cfg.per_posture)]
-    jobs += [("or", k, "standing") for k in or_ids for _ in range(cfg.per_orientation_person)]
-    jobs += [("neg", b, None) for b in BUILDINGS for _ in range(cfg.per_building)]
-    for i, (kind, who, posture) in enumerate(tqdm(jobs, desc="person twin", disable=not progress)):
-        srng = np.random.default_rng([cfg.seed, i])
-        for _ in range(5):  # a few tries if the subject left the image
-            if kind == "neg":
-                s_split, kinds, _ = BUILDINGS[who]
-                s = object_sample(kinds[int(srng.integers(len(kinds)))], who, srng)
-            else:
-                spec = random_person(
-                    who, shapes[who], posture, srng, cfg.min_distance, cfg.max_distance
-                )
-                occlude = kind == "mt" and srng.random() < cfg.occlude_p
-                s = person_sample(spec, srng, occlude=occlude)
-                s_split = split[who]
-            if s is not None:
-                break
-        if s is None:
-            continue
-        base = f"{i:05d}_{10000 + i}"
-        if kind == "mt":
-            tape = f"p{who}_tape-{posture}-synthetic"
-            write_multitask_sample(
-                out / MT_DIR,
-                s_split,
-                f"person-{posture}",
-                tape,
-                base,
-                s.depth_mm,
-                s.mask,
-                s.box,
-                s.posture or "other",
-                extra={
-                    "Person_ID": f"p{who}",
-                    "Visible": s.info["visible"],
-                    "Intrinsics": _intrinsics(),
-                },
-            )
-        elif kind == "or":
-            write_orientation_sample(
-                out / OR_DIR,
-                s_split,
-                who,
-                f"p{who}-synthetic-Kinect{i % 5}-{i}-Take1",
-                s.depth_mm,
-                s.mask,
-                s.box,
-                s.orientation_deg % 360.0,
-            )
-        else:
-            write_multitask_sample(
-                out / MT_DIR,
-                s_split,
-                f"non-person-{who}",
-                "tape-synthetic",
-                base,
-                s.depth_mm,
-                s.mask,
-                s.box,
-                "negative",
-                extra={"Object": s.info["kind"], "Intrinsics": _intrinsics()},
-            )
-        key = f"{kind}/{s_split}"
-        counts[key] = counts.get(key, 0) + 1
+    for key in keys:
+        if key is not None:
+            counts[key] = counts.get(key, 0) + 1
     test_ids = [k for k, s in split.items() if s == "test"]
     frng = np.random.default_rng([cfg.seed, 999])
     for f in range(cfg.n_frames):
@@ -216,7 +266,7 @@ def load_frames(folder) -> list[TwinFrame]:
     return frames
 
 
-def ensure_twin(data_dir, cfg: TwinConfig, progress: bool = True) -> bool:
+def ensure_twin(data_dir, cfg: TwinConfig, progress: bool = True, workers: int = 1) -> bool:
     """Generate the twin into ``data_dir`` unless the cached one has this config.
 
     Returns True when it (re)generated. The old folder is replaced only once the new
@@ -234,7 +284,7 @@ def ensure_twin(data_dir, cfg: TwinConfig, progress: bool = True) -> bool:
     data_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{data_dir.name}.", dir=data_dir.parent))
     try:
-        write_twin(tmp, cfg, progress=progress)
+        write_twin(tmp, cfg, progress=progress, workers=workers)
         write_json(tmp / "twin_config.json", want)
         old = data_dir.with_name(f".{data_dir.name}.old")
         if data_dir.exists():

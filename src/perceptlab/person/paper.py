@@ -83,3 +83,253 @@ def rank_sum_of(rows: dict) -> dict[str, float]:
         for k in total:
             total[k] += r.get(k, len(rows))
     return total
+
+
+# --------------------------------------------------------------------------- yardsticks
+
+CHANCE_ORIENTATION_MAE = 90.0  # a guess uniform over the circle (or a constant, on uniform labels)
+CHANCE_POSTURE_BACC = 1.0 / 3.0  # three balanced classes
+
+
+def trivial_person_f1(person_labels) -> float:
+    """F1 of calling every patch a person (the trivial detector), from the 0/1 labels."""
+    y = np.asarray(person_labels)
+    p = float(np.mean(y == 1)) if y.size else 0.0
+    return 2 * p / (1 + p) if p > 0 else 0.0
+
+
+def chance(key: str, person_labels=None) -> float:
+    """The trivial yardstick of a metric (person F1 needs the test labels)."""
+    if key == "orientation_mae_deg":
+        return CHANCE_ORIENTATION_MAE
+    if key == "posture_bacc":
+        return CHANCE_POSTURE_BACC
+    if person_labels is None:
+        raise ValueError("chance('person_f1') needs the person labels of the test split")
+    return trivial_person_f1(person_labels)
+
+
+def improvement(key: str, new: float, old: float) -> float:
+    """How much ``new`` is better than ``old`` (positive = better; degrees for the MAE)."""
+    return (old - new) if not HIGHER_BETTER[key] else (new - old)
+
+
+def beats_chance(key: str, value, yardstick: float, margin: float = 0.0) -> bool:
+    """Whether ``value`` is better than the yardstick by more than ``margin``."""
+    return value is not None and np.isfinite(value) and improvement(key, value, yardstick) > margin
+
+
+def spread(values) -> float:
+    """The spread over seeds: max - min of the finite values (0 for a single value)."""
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], float)
+    return float(np.ptp(v)) if v.size else float("nan")
+
+
+def _verdict(claim: str, reproduced, evidence: str, margin=None, spread_=None, **extra) -> dict:
+    out = {"claim": claim, "reproduced": reproduced, "evidence": evidence, "margin": margin}
+    if spread_ is not None:
+        out["seed_spread"] = spread_
+    out.update(extra)
+    return out
+
+
+# --------------------------------------------------------------------------- claims
+
+
+def targets_claim(single: dict, targets: dict) -> dict:
+    """The run's targets on one backbone's single-task metrics, e.g.
+    ``{"orientation_mae_deg": 25, "posture_bacc": 0.9, "person_f1": 0.97}``."""
+    rows, ok = [], True
+    for key, t in targets.items():
+        v = single.get(key)
+        hit = v is not None and np.isfinite(v) and improvement(key, v, t) >= 0
+        ok &= bool(hit)
+        rows.append(f"{key} {v:.4g} ({'meets' if hit else 'misses'} {t:g})")
+    return _verdict("single-task metrics meet this run's targets", ok, "; ".join(rows))
+
+
+def within_claim(single: dict, triple: dict, rel_tol: float = 0.1) -> dict:
+    """'The triple-task net is within ``rel_tol`` of each single-task value': MAE at most
+    (1 + rel_tol) x single, bAcc and F1 at least (1 - rel_tol) x single. The margin is
+    the smallest slack over the tasks (relative, positive = inside the band)."""
+    slack = {}
+    for key in KEYS:
+        s, t = single.get(key), triple.get(key)
+        if s is None or t is None:
+            continue
+        slack[key] = (1 + rel_tol - t / s) if not HIGHER_BETTER[key] else (t / s - (1 - rel_tol))
+    ev = "; ".join(
+        f"{k}: single {single[k]:.4g}, triple {triple[k]:.4g} (slack {v:+.3f})"
+        for k, v in slack.items()
+    )
+    margin = min(slack.values()) if slack else None
+    return _verdict(
+        f"the triple-task net is within {100 * rel_tol:.0f} % of each single-task value",
+        None if margin is None else bool(margin >= 0),
+        ev or "nothing to compare",
+        margin,
+    )
+
+
+def deeper_better_claim(single: dict, depth: dict, chance_of: dict) -> dict:
+    """Table I: 'deeper networks are better'. ``depth``: backbone -> a size measure (e.g.
+    parameters); ``chance_of``: metric -> yardstick. For each task, Spearman's rho
+    between size and quality over the backbones that beat the yardstick; reproduced if
+    rho > 0 on every task with at least three such backbones, not testable if none has."""
+    from scipy.stats import spearmanr
+
+    rhos, parts = {}, []
+    for key in KEYS:
+        names = [
+            b
+            for b in single
+            if b in depth and beats_chance(key, single[b].get(key), chance_of[key])
+        ]
+        parts.append(f"{key}: {len(names)} of {len(single)} above chance")
+        if len(names) < 3:
+            continue
+        q = [single[b][key] * (1 if HIGHER_BETTER[key] else -1) for b in names]
+        r = float(spearmanr([depth[b] for b in names], q).statistic)
+        rhos[key] = r if np.isfinite(r) else 0.0
+        parts[-1] += f", rho(size, quality) {rhos[key]:+.2f}"
+    if not rhos:
+        return _verdict(
+            "deeper backbones are better (Table I)",
+            None,
+            "not testable on this run: fewer than three backbones above chance on every task; "
+            + "; ".join(parts),
+        )
+    margin = min(rhos.values())
+    return _verdict(
+        "deeper backbones are better (Table I)", bool(margin > 0), "; ".join(parts), margin
+    )
+
+
+def lambda_o_claim(dual: dict, single_mae_seeds, threshold: float = 0.8) -> dict:
+    """Section V-C: 'lambda_O >= 0.8 is needed for orientation'. ``dual``: lambda_O (str
+    or float) -> metrics of the dual-task run; ``single_mae_seeds``: single-task MAEs over
+    seeds. Margin: best MAE with lambda_O < threshold minus best with lambda_O >=
+    threshold (degrees); reproduced if it exceeds the seed spread and the high-lambda runs
+    beat chance. Not testable without runs on both sides."""
+    lo_side = [v["orientation_mae_deg"] for q, v in dual.items() if float(q) < threshold]
+    hi_side = [v["orientation_mae_deg"] for q, v in dual.items() if float(q) >= threshold]
+    sp = spread(single_mae_seeds)
+    claim = f"orientation needs lambda_O >= {threshold:g} in the dual-task loss"
+    if not lo_side or not hi_side:
+        return _verdict(claim, None, "not testable: the grid lacks a side of the threshold")
+    best_lo, best_hi = min(lo_side), min(hi_side)
+    margin = best_lo - best_hi
+    ev = (
+        f"best MAE with lambda_O < {threshold:g}: {best_lo:.2f} deg, with >= {threshold:g}: "
+        f"{best_hi:.2f} deg; single-task seed spread {sp:.2f} deg"
+    )
+    if not beats_chance("orientation_mae_deg", best_hi, CHANCE_ORIENTATION_MAE, 10.0):
+        return _verdict(claim, None, "not testable: orientation at chance; " + ev, margin, sp)
+    return _verdict(claim, bool(margin > sp), ev, margin, sp)
+
+
+def second_task_gain_claim(single_seeds, multi: float, key: str, claim: str, yardstick) -> dict:
+    """'<task> gains from the second task': the multi-task value against the single-task
+    values over seeds. Margin: improvement of ``multi`` over the seeds' mean; reproduced
+    if it exceeds the seeds' spread (max - min) and the runs beat ``yardstick``."""
+    vals = [v for v in single_seeds if v is not None and np.isfinite(v)]
+    if not vals or multi is None or not np.isfinite(multi):
+        return _verdict(claim, None, "not testable: missing runs")
+    mean, sp = float(np.mean(vals)), spread(vals)
+    margin = improvement(key, multi, mean)
+    ev = (
+        f"single-task {key} over {len(vals)} seed(s): {', '.join(f'{v:.4g}' for v in vals)} "
+        f"(mean {mean:.4g}, spread {sp:.3g}); multi-task {multi:.4g}; margin {margin:+.3g}"
+    )
+    if not (beats_chance(key, multi, yardstick) and beats_chance(key, mean, yardstick)):
+        return _verdict(claim, None, "not testable: at chance; " + ev, margin, sp)
+    if len(vals) < 3:
+        return _verdict(claim, None, "not testable: fewer than 3 seeds; " + ev, margin, sp)
+    return _verdict(claim, bool(margin > sp), ev, margin, sp)
+
+
+def cost_claim(single_ms: float, triple_ms: float, tol: float = 0.25) -> dict:
+    """Section V-E: 'the triple-task net costs about one single-task net': forward time
+    per patch of the three-head net over the one-head net; reproduced if the ratio is
+    at most 1 + ``tol`` (three single-task nets would cost about 3)."""
+    ratio = triple_ms / single_ms
+    return _verdict(
+        "the triple-task net costs about as much as one single-task net",
+        bool(ratio <= 1 + tol),
+        f"forward time per patch: single-task {single_ms:.3g} ms, triple-task {triple_ms:.3g} "
+        f"ms (ratio {ratio:.2f}; three single-task nets: about {3 * single_ms:.3g} ms)",
+        1 + tol - ratio,
+    )
+
+
+def best_backbone_claim(single: dict, name: str = "mobilenet_v2_1.0") -> dict:
+    """Table I: '<name> is the best single-task backbone on all three tasks'."""
+    claim = "MobileNetV2 1.0 is the best single-task backbone on all three tasks"
+    if name not in single or len(single) < 3:
+        return _verdict(claim, None, "not testable: fewer than three backbones or it is absent")
+    rk = {k: ranks(single, k) for k in KEYS}
+    return _verdict(
+        claim,
+        all(rk[k][name] == 1 for k in KEYS),
+        f"its ranks O-P-I: {[rk[k][name] for k in KEYS]}",
+    )
+
+
+def gradnorm_claim(result: dict) -> dict:
+    """Section V-C: 'GradNorm's loss diverges'."""
+    d = bool(result.get("diverged"))
+    return _verdict(
+        "GradNorm's loss diverges",
+        d,
+        "diverged"
+        if d
+        else "trained to "
+        + ", ".join(f"{k} {v:.4g}" for k, v in result.items() if isinstance(v, float)),
+    )
+
+
+def uncertainty_weight_claim(final_weights, rel: float = 0.1) -> dict:
+    """Section V-C: 'uncertainty weighting pushes the classification weights to ~0'.
+    ``final_weights``: (person, posture, orientation) after the last epoch."""
+    claim = "uncertainty weighting gives the classification tasks a weight near zero"
+    if final_weights is None or len(final_weights) != 3:
+        return _verdict(claim, None, "not testable: no weights recorded")
+    w = np.asarray(final_weights, float)
+    margin = float(rel * w[2] - max(w[:2]))
+    return _verdict(
+        claim,
+        bool(margin > 0),
+        f"final weights person / posture / orientation {np.round(w, 4).tolist()}",
+        margin,
+    )
+
+
+def dwa_claim(dwa: dict, grid: dict) -> dict:
+    """Section V-C: 'DWA trains stably but ends worse than the grid on a task'."""
+    claim = "DWA trains stably but is worse than the grid-searched weights on a task"
+    if dwa.get("diverged"):
+        return _verdict(claim, False, "DWA diverged")
+    worse = [k for k in KEYS if k in dwa and k in grid and improvement(k, dwa[k], grid[k]) < 0]
+    return _verdict(claim, bool(worse), f"DWA worse on {worse or 'no task'}")
+
+
+def dropout_claim(rhos: dict) -> dict:
+    """Section III: 'dropout sampling gives a spread that grows with the error'."""
+    claim = "dropout sampling gives a spread that grows with the error (every task)"
+    if not rhos or any(r is None for r in rhos.values()):
+        return _verdict(claim, None, f"not testable: Spearman rho undefined somewhere ({rhos})")
+    margin = min(rhos.values())
+    return _verdict(claim, bool(margin > 0), f"Spearman rho of spread and error: {rhos}", margin)
+
+
+def epoch_rule_claim(choices: dict) -> dict:
+    """Section V-C: 'the epoch with the best sum of per-task ranks works best': test rank
+    sums of the epoch choices (rank-sum epoch vs each task's own best epoch)."""
+    rs = rank_sum_of(choices)
+    margin = min(v for k, v in rs.items() if k != "rank_sum") - rs["rank_sum"]
+    return _verdict(
+        "choosing the epoch by the sum of per-task ranks works best",
+        bool(margin >= 0),
+        f"test rank sums of the epoch choices: {rs}",
+        margin,
+    )

@@ -240,3 +240,29 @@ def weights_figure(weights: dict, tasks):
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
     return fig
+
+
+def _show_depth(ax, depth_mm, mask, title):
+    d = np.where(mask & (depth_mm > 0), depth_mm.astype(float), np.nan)
+    if np.isfinite(d).any():
+        lo, hi = np.nanpercentile(d, [2, 98])
+        ax.imshow(d, cmap="viridis", vmin=lo, vmax=max(hi, lo + 1))
+    ax.set_title(title, fontsize=7)
+    ax.axis("off")
+
+
+def twin_vs_real(real: list[tuple[str, np.ndarray, np.ndarray]], twin: list[tuple[str, object]]):
+    """Real Kinect2 patches (top row: (label, depth_mm, mask)) above twin patches of the same
+    kind (bottom row: (label, PatchRecord)); depth stretched per patch (2-98 %)."""
+    n = max(len(real), len(twin), 1)
+    fig, axes = plt.subplots(2, n, figsize=(1.3 * n, 5.4), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, (lab, d, m) in zip(axes[0], real):
+        _show_depth(ax, d, m, f"real: {lab}\n{d.shape[1]}x{d.shape[0]}")
+    for ax, (lab, r) in zip(axes[1], twin):
+        _show_depth(
+            ax, r.depth_mm, r.mask, f"twin: {lab}\n{r.depth_mm.shape[1]}x{r.depth_mm.shape[0]}"
+        )
+    fig.tight_layout()
+    return fig

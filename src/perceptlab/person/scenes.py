@@ -52,8 +52,12 @@ def _pair(rng, lo, hi, spread=0.15):
     return (float(a + rng.uniform(-spread, spread)), float(a + rng.uniform(-spread, spread)))
 
 
-def posed_person(spec: PersonSpec, rng: np.random.Generator, instance_id: int):
-    """Primitives (person capsules + seat boxes, all with ``instance_id``) of one person."""
+def posed_person(
+    spec: PersonSpec, rng: np.random.Generator, instance_id: int, *, walking: bool = False
+):
+    """Primitives (person capsules, clothing, seat boxes, all with ``instance_id``) of one
+    person. ``walking`` (standing only) draws a phase of a walking stride: legs apart
+    front and back, the arms swinging against them, as people walking past a robot."""
     px, py = spec.position
     to_cam = np.arctan2(-py, -px)
     facing = to_cam + np.deg2rad(spec.orientation_deg)
@@ -63,7 +67,24 @@ def posed_person(spec: PersonSpec, rng: np.random.Generator, instance_id: int):
         shoulder_abd=_pair(rng, 0.05, 0.35),
         elbow_flex=_pair(rng, 0.1, 1.4, 0.4),
     )
-    if spec.posture == "standing":
+    if spec.posture == "standing" and walking:
+        # one phase of the gait cycle: hip flexion +-0.45 rad at full stride, arms opposite
+        phase = rng.uniform(0, 2 * np.pi)
+        stride = float(rng.uniform(0.25, 0.5) * np.sin(phase))
+        swing = float(rng.uniform(0.2, 0.45) * np.sin(phase))
+        knees = (max(0.0, 0.5 * np.cos(phase)), max(0.0, -0.5 * np.cos(phase)))
+        pose = BodyPose(
+            position=(px, py),
+            yaw=facing - torso_yaw * 0.3,
+            torso_yaw=torso_yaw * 0.3,
+            torso_pitch=float(rng.uniform(0.0, 0.12)),
+            hip_flex=(stride, -stride),
+            knee_flex=(float(knees[0] + 0.05), float(knees[1] + 0.05)),
+            shoulder_flex=(-swing, swing),
+            shoulder_abd=_pair(rng, 0.05, 0.2, 0.05),
+            elbow_flex=_pair(rng, 0.2, 0.6, 0.15),
+        )
+    elif spec.posture == "standing":
         stride = float(rng.uniform(-0.3, 0.3))
         pose = BodyPose(
             position=(px, py),
@@ -103,6 +124,7 @@ def posed_person(spec: PersonSpec, rng: np.random.Generator, instance_id: int):
         raise ValueError(f"unknown posture {spec.posture!r}; choose from {POSTURES}")
     joints = body_joints(spec.shape, pose)
     prims = body_primitives(joints, spec.shape, PERSON, instance_id)
+    prims += dress(joints, spec.shape, outfit(spec.identity), spec.posture, instance_id)
     if spec.posture == "sitting":
         prims += _seat(
             spec.seat,
@@ -112,6 +134,69 @@ def posed_person(spec: PersonSpec, rng: np.random.Generator, instance_id: int):
             instance_id,
         )
     return prims, joints
+
+
+def outfit(identity: int) -> dict[str, bool]:
+    """What person ``identity`` wears, fixed per identity (the same in every recording)."""
+    r = np.random.default_rng([int(identity), 7919]).random(6)
+    return {
+        "jacket": bool(r[0] < 0.5),
+        "hood": bool(r[1] < 0.25),
+        "skirt": bool(r[2] < 0.2),
+        "backpack": bool(r[3] < 0.3),
+        "bag": bool(r[4] < 0.25),
+        "long_hair": bool(r[5] < 0.35),
+    }
+
+
+def _unit(v):
+    return v / max(float(np.linalg.norm(v)), 1e-9)
+
+
+def dress(joints, shape, wear: dict[str, bool], posture: str, iid: int) -> list:
+    """Face, hair and clothing on top of the capsule body: what makes front and back of a
+    depth patch differ (a nose and flat face in front, hair, a hood or a backpack behind,
+    a bag on one side) and what changes the silhouette (jacket volume, a skirt)."""
+    up = _unit(joints["neck"] - joints["pelvis"])
+    left = _unit(joints["left_shoulder"] - joints["right_shoulder"])
+    fwd = _unit(np.cross(left, up))
+    left = np.cross(up, fwd)
+    R = np.stack([fwd, left, up], axis=1)
+    h, b = shape.height, shape.build
+    r = shape.length("head_r")
+    head = joints["head"]
+    kw = dict(class_id=PERSON, instance_id=iid)
+    hair = 1.08 if wear["long_hair"] else 1.0
+    prims = [
+        Sphere(joints["nose"] + 0.006 * fwd - 0.2 * r * up, 0.22 * r, **kw),  # nose
+        # hair: the back of the head is fuller and rounder than the face
+        Ellipsoid(head - 0.25 * r * fwd + 0.12 * r * up, (0.95 * r, 0.98 * r, hair * r), R, **kw),
+    ]
+    if wear["long_hair"]:
+        prims.append(
+            Ellipsoid(head - 0.6 * r * fwd - 1.1 * r * up, (0.35 * r, 0.9 * r, 0.9 * r), R, **kw)
+        )
+    chest = joints["pelvis"] + 0.55 * (joints["neck"] - joints["pelvis"])
+    if wear["jacket"]:
+        prims.append(Capsule(joints["pelvis"], joints["neck"] - 0.04 * up, 0.09 * h * b, **kw))
+        for side in ("left", "right"):
+            prims.append(
+                Capsule(joints[f"{side}_shoulder"], joints[f"{side}_elbow"], 0.037 * h, **kw)
+            )
+    if wear["hood"]:
+        prims.append(Sphere(joints["neck"] - 0.07 * h * b * fwd + 0.02 * up, 0.055, **kw))
+    if wear["backpack"]:
+        depth = 0.075 * h * b + (0.025 if wear["jacket"] else 0.0)
+        prims.append(Box(chest - (depth + 0.07) * fwd, (0.14, 0.3, 0.4), R, **kw))
+    if wear["bag"]:
+        hip = joints["right_hip"]
+        prims.append(Box(hip - 0.16 * left + 0.08 * up, (0.24, 0.08, 0.28), R, **kw))
+    if wear["skirt"] and posture == "standing":
+        knee = 0.5 * (joints["left_knee"] + joints["right_knee"])
+        mid = 0.5 * (joints["pelvis"] + knee)
+        radii = (0.08 * h * b, 0.1 * h * b, 0.55 * float(np.linalg.norm(joints["pelvis"] - knee)))
+        prims.append(Ellipsoid(mid, radii, R, **kw))
+    return prims
 
 
 def _seat(kind, joints, yaw, seat_h, iid):

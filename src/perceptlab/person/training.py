@@ -6,6 +6,13 @@ decay after every batch, and the loss weighting, any :mod:`perceptlab.weighting`
 ("fixed" with Eq. 1 / Eq. 2 weights, "dwa", "uncertainty", "gradnorm", ...).
 Single-task runs keep the epoch best on their task's validation metric; multi-task runs
 keep the epoch with the best sum of per-task ranks (section V-C).
+
+Runs go through the fast path of :mod:`perceptlab.accel` (bf16 autocast with
+channels_last where the CPU has AMX / AVX-512 BF16; ``precision`` overrides it). With
+``steps_per_epoch`` an epoch is that many optimizer steps drawn from the cycled
+:class:`~perceptlab.person.batches.MixedLoader`, so a run's budget is
+``epochs * steps_per_epoch`` steps of ``batch_size`` samples whatever the data size;
+every :class:`TrainResult` records the steps, samples seen and wall time it cost.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from perceptlab.accel import resolve
 from perceptlab.person.batches import MixedLoader, subset, task_mask
 from perceptlab.person.evaluation import (
     TASK_METRIC,
@@ -28,7 +36,7 @@ from perceptlab.person.evaluation import (
 )
 from perceptlab.person.losses import task_losses
 from perceptlab.person.models import TASKS, build_person_net
-from perceptlab.train import fit
+from perceptlab.train import _load, _load_model_state, fit
 from perceptlab.weighting import make_weighting, weighting_step_fn
 
 
@@ -50,6 +58,13 @@ class TrainConfig:
     flip: bool = True
     seed: int = 0
     max_train: int | None = None  # cap on training samples (subsampled per group)
+    steps_per_epoch: int | None = None  # None: one pass over the largest group per epoch
+    precision: str = "auto"  # accel.resolve: "auto" (bf16 on AMX CPUs), "fp32", "bf16"
+
+    @property
+    def steps(self) -> int | None:
+        """Optimizer steps of the whole run (None: set by the data, one pass per epoch)."""
+        return None if self.steps_per_epoch is None else self.epochs * self.steps_per_epoch
 
     def key(self) -> str:
         """A short hash naming the run's checkpoint folder (a changed run never resumes
@@ -66,6 +81,7 @@ class TrainResult:
     threshold: float
     checkpoint_dir: Path | None = None
     val: dict = field(default_factory=dict)
+    budget: dict = field(default_factory=dict)  # steps, samples, seconds, samples_per_s, fast
 
 
 def _groups(data, tasks, max_train, rng):
@@ -97,6 +113,16 @@ def make_optimizer(name: str, params, lr: float):
     raise ValueError(f"optimizer must be 'adam' or 'sgd', got {name!r}")
 
 
+def make_task_weighting(cfg: TrainConfig):
+    """The loss weighting of ``cfg`` (its state checkpoints with the model)."""
+    tasks = tuple(cfg.tasks)
+    hyper = dict(cfg.hyper)
+    if cfg.weighting == "fixed":
+        w = dict(cfg.weights or {t: 1.0 for t in tasks})
+        hyper["weights"] = [w[t] for t in tasks]
+    return make_weighting(cfg.weighting, len(tasks), **hyper)
+
+
 def train_person_net(
     cfg: TrainConfig,
     train_data,
@@ -118,24 +144,26 @@ def train_person_net(
         flip=cfg.flip,
         seed=cfg.seed,
     )
-    hyper = dict(cfg.hyper)
-    if cfg.weighting == "fixed":
-        w = dict(cfg.weights or {t: 1.0 for t in tasks})
-        hyper["weights"] = [w[t] for t in tasks]
-    weighting = make_weighting(cfg.weighting, len(tasks), **hyper)
+    weighting = make_task_weighting(cfg)
     model.weighting = weighting  # its learnable weights and buffers checkpoint with the model
+    fast = resolve(cfg.precision, device=device, model=model)
     opt = make_optimizer(cfg.optimizer, model.parameters(), cfg.lr)
+    per_epoch = cfg.steps_per_epoch or len(loader)
     sched = torch.optim.lr_scheduler.PolynomialLR(
-        opt, total_iters=cfg.epochs * len(loader), power=0.9
-    )
-    step = weighting_step_fn(
-        weighting,
-        lambda m, b, dev: task_losses(m(b["x"].to(dev)), b, tasks),
-        lambda m: m.shared_parameters(),
+        opt, total_iters=cfg.epochs * per_epoch, power=0.9
     )
 
+    def losses_of(m, b, dev):
+        with fast.autocast():
+            out = m(fast.inputs(b["x"].to(dev)))
+        # the losses in fp32: bf16 outputs would quantise the von Mises loss
+        return task_losses({k: v.float() for k, v in out.items()}, b, tasks)
+
+    step = weighting_step_fn(weighting, losses_of, lambda m: m.shared_parameters())
+
     def evaluate(m, val, dev):
-        return {f"val_{k}": v for k, v in task_metrics(predict(m, val, dev), val).items()}
+        pred = predict(m, val, dev, fast=fast)
+        return {f"val_{k}": v for k, v in task_metrics(pred, val).items()}
 
     if len(tasks) == 1:
         key, mode = TASK_METRIC[tasks[0]]
@@ -157,23 +185,36 @@ def train_person_net(
         select=select,
         checkpoint_dir=ckpt,
         extendable=False,
+        steps_per_epoch=cfg.steps_per_epoch,
         seed=cfg.seed,
         device=device,
         progress=progress,
         step_fn=step,
         desc=f"{cfg.backbone} {'+'.join(tasks)}",
+        fast=fast,
     )
     thr = 0.5
     if "person" in tasks:
-        val_pred = predict(res.model, val_data, device)
+        val_pred = predict(res.model, val_data, device, fast=fast)
         thr = best_threshold(val_pred["person_prob"], val_data["person"].numpy())
     val = {k[4:]: v for k, v in res.history[res.best_epoch].items() if k.startswith("val_")}
-    return TrainResult(cfg, res.model, res.history, res.best_epoch, thr, ckpt, val)
+    steps = cfg.epochs * per_epoch
+    seconds = float(sum(h.get("seconds", 0.0) for h in res.history))
+    budget = {
+        "steps": steps,
+        "samples": steps * cfg.batch_size,
+        "seconds": round(seconds, 2),
+        "samples_per_s": round(steps * cfg.batch_size / seconds, 1) if seconds > 0 else None,
+        "fast": fast.describe(),
+    }
+    return TrainResult(cfg, res.model, res.history, res.best_epoch, thr, ckpt, val, budget)
 
 
 def split_metrics(result: TrainResult, test_data, device: str = "cpu") -> dict[str, float]:
     """The three metrics on the test split, person F1 at the validation threshold."""
-    return task_metrics(predict(result.model, test_data, device), test_data, result.threshold)
+    fast = resolve(result.config.precision, device=device, model=result.model)
+    pred = predict(result.model, test_data, device, fast=fast)
+    return task_metrics(pred, test_data, result.threshold)
 
 
 def epoch_model(result: TrainResult, epoch: int):
@@ -185,12 +226,12 @@ def epoch_model(result: TrainResult, epoch: int):
         raise FileNotFoundError(
             f"{path}: no weights for epoch {epoch} (single-task runs keep only the best epoch)"
         )
-    state = torch.load(path, map_location="cpu", weights_only=True)["model"]
+    ckpt = _load(path)  # a truncated or foreign file raises naming it
+    if not isinstance(ckpt, dict) or "model" not in ckpt:
+        raise ValueError(f"checkpoint {path} holds no 'model' weights")
     m = build_person_net(result.config.backbone, tuple(result.config.tasks))
-    m.weighting = make_weighting("equal", len(result.config.tasks))
-    m.load_state_dict(
-        {k: v for k, v in state.items() if not k.startswith("weighting.")}, strict=False
-    )
+    m.weighting = make_task_weighting(result.config)  # the run's own, so every key must fit
+    _load_model_state(m, ckpt["model"], path)  # strict: missing or extra keys raise
     return m
 
 

@@ -52,9 +52,30 @@ BUILDINGS = {
 SPLITS = ("train", "valid", "test")
 
 
+def flying_pixels(depth: np.ndarray, rng: np.random.Generator, p: float = 0.25, jump=0.1):
+    """Mixed pixels at silhouettes: a time-of-flight pixel that sees both the person and
+    the background returns a depth in between. Each pixel next to a depth jump over
+    ``jump`` m takes, with probability ``p``, a random depth between its 3x3
+    neighbourhood's nearest and farthest valid return."""
+    import cv2
+
+    d = np.asarray(depth, np.float32)
+    valid = d > 0
+    big = np.where(valid, d, 0).astype(np.float32)
+    small = np.where(valid, d, 1e6).astype(np.float32)
+    k = np.ones((3, 3), np.uint8)
+    hi, lo = cv2.dilate(big, k), cv2.erode(small, k)
+    edge = valid & (hi - lo > jump) & (lo < 1e5)
+    pick = edge & (rng.random(d.shape) < p)
+    mix = lo + rng.random(d.shape).astype(np.float32) * (hi - lo)
+    return np.where(pick, mix, d).astype(np.float32)
+
+
 def kinect_noise(depth: np.ndarray, rng: np.random.Generator, holes: int = 0) -> np.ndarray:
-    """Kinect2-like depth: noise growing with distance (about 3 cm at 10 m), edge holes."""
+    """Kinect2-like depth: noise growing with distance (about 3 cm at 10 m), flying pixels
+    and missing returns along silhouettes, scattered dropouts."""
     d = add_depth_noise(depth, rng, a=0.0015, b=0.0003)
+    d = flying_pixels(d, rng)
     return add_depth_holes(
         d, rng, dropout=0.003, edge_dropout=0.3, n_blobs=holes, blob_radius=(2, 5)
     )
@@ -123,11 +144,12 @@ def _cut(prims, target_id, rng, T_cw, cam=KINECT2):
 
 
 def person_sample(
-    spec: PersonSpec, rng: np.random.Generator, *, occlude: bool, T_cw=None
+    spec: PersonSpec, rng: np.random.Generator, *, occlude: bool, T_cw=None, walking=False
 ) -> PatchSample | None:
-    """Record one person patch (None if the person falls outside the image)."""
+    """Record one person patch (None if the person falls outside the image); ``walking``
+    draws a phase of a walking stride (the orientation data set's people walk past)."""
     T_cw = robot_camera() if T_cw is None else T_cw
-    prims, _ = posed_person(spec, rng, instance_id=7)
+    prims, _ = posed_person(spec, rng, instance_id=7, walking=walking)
     alone = _cut(prims, 7, np.random.default_rng(rng.integers(2**32)), T_cw)
     if alone is None:
         return None
