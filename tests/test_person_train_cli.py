@@ -62,7 +62,7 @@ def test_the_notebooks_grid_search_reads_the_commands_runs(grid_run):
     m = json.loads((grid_run / "metrics.json").read_text())
     data = SplitCache({s: nicr.load_all(STUBS, s) for s in ("train", "valid", "test")})[(32, 32)]
     cfg = TrainConfig(backbone="mobilenet_v2_0.25", input_size=(32, 32), epochs=2,
-                      batch_size=16)  # fmt: skip
+                      batch_size=16, precision="fp32")  # fmt: skip
     assert cfg.key() == TrainConfig(**{**m["config"], "tasks": tuple(m["config"]["tasks"]),
                                        "input_size": (32, 32)}).key()  # fmt: skip
     g = search_lr(

@@ -276,35 +276,6 @@ def test_bad_arguments_and_nonfinite_loss():
 # --------------------------------------------------------------------------- fast path, GPU path
 
 
-def test_step_fn_under_bf16_gets_an_autocast_forward_with_fp32_outputs():
-    from perceptlab.accel import FastPath
-    from perceptlab.train import defaults
-
-    model, opt, _, train, _ = setup()
-    inner, outer = [], []
-    model[0].register_forward_hook(lambda m, i, o: inner.append(o.dtype))
-
-    def step_fn(m, batch, optimizer, device, epoch):
-        optimizer.zero_grad()
-        out = m(batch[0])
-        outer.append(out.dtype)
-        loss = nn.functional.cross_entropy(out, batch[1])
-        loss.backward()
-        optimizer.step()
-        return {"loss": float(loss.detach())}
-
-    fast = FastPath("bf16", reason="test")
-    with defaults(fast=fast):  # what a command-line tool does for a library's fit call
-        res = fit(model, train, loss_fn=None, step_fn=step_fn, optimizer=opt, epochs=1,
-                  progress=False)  # fmt: skip
-    assert set(inner) == {torch.bfloat16} and set(outer) == {torch.float32}
-    assert model[0].weight.dtype == torch.float32 and np.isfinite(res.history[0]["train_loss"])
-    # outside the block: eager fp32 again
-    inner.clear()
-    fit(model, train, loss_fn=None, step_fn=step_fn, optimizer=opt, epochs=1, progress=False)
-    assert set(inner) == {torch.float32}
-
-
 def test_fast_path_for_another_device_type_is_refused():
     from perceptlab.accel import FastPath
 

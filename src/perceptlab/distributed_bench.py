@@ -1,14 +1,15 @@
 """``make bench``: training throughput of one process against two under torchrun.
 
-DONet with its three heads (paper 000) trains on the tiny NICR fixtures through
+A small depth-patch classifier with batch norm (three conv + BN + ReLU + pooling blocks
+on 126x48 inputs, the size of paper 000's DONet patches) trains on random data through
 :func:`perceptlab.train.fit` for a fixed number of steps at a global batch of 16: in one
 process on one torch thread, in one process on two, and as two torchrun processes
-(gloo) on one thread each, the same two cores. On a two-core machine expect no gain
-from two processes (the gradient all-reduce and the synchronized batch norm only add
-work); they are for several GPUs or machines. With a CUDA device, one process on the GPU
-is timed too. fp32; samples per second over fit's epoch times after a warm-up epoch (no
-evaluation runs, so they time the optimizer steps). On a loaded machine two threads of
-one process can be much slower than one (they wait for each other): record the load.
+(gloo, a DistributedSampler, synchronized batch norm) on one thread each, the same two
+cores. On a two-core machine expect no gain from two processes (the gradient all-reduce
+and the batch-norm synchronization only add work); they are for several GPUs or
+machines. With a CUDA device, one process on the GPU is timed too. fp32; samples per
+second over fit's epoch times after a warm-up epoch. On a loaded machine two threads of
+one process can be much slower than one (they wait for each other): the load is recorded.
 """
 
 from __future__ import annotations
@@ -27,26 +28,35 @@ STEPS = 6
 BATCH = 16
 
 
+def _net() -> torch.nn.Module:
+    from torch import nn
+
+    def block(c_in, c_out, pool):
+        return [nn.Conv2d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out),
+                nn.ReLU(inplace=True), nn.MaxPool2d(pool)]  # fmt: skip
+
+    layers = block(1, 24, (3, 2)) + block(24, 48, (3, 2)) + block(48, 64, 2)
+    return nn.Sequential(*layers, nn.Flatten(), nn.Linear(64 * 7 * 6, 2))
+
+
 def _train(device: str, steps: int) -> dict:
     """Rank 0's view of one fit run: samples per second over the timed epochs."""
-    from perceptlab.person import formats as nicr
-    from perceptlab.person.batches import MixedLoader
-    from perceptlab.person.experiments import SplitCache
-    from perceptlab.person.losses import task_losses
-    from perceptlab.person.models import TASKS, build_person_net
+    from torch.utils.data import DataLoader, TensorDataset
+
     from perceptlab.train import fit
 
-    root = Path(__file__).resolve().parents[2] / "data_stubs" / "person"
-    train = SplitCache({"train": nicr.load_all(root, "train")})[(126, 48)]["train"]
+    g = torch.Generator().manual_seed(0)
+    data = TensorDataset(torch.rand(256, 1, 126, 48, generator=g),
+                         torch.randint(0, 2, (256,), generator=g))  # fmt: skip
     torch.manual_seed(0)
-    model = build_person_net("donet", TASKS)
-    loader = MixedLoader(train, [range(len(train["x"]))], BATCH, seed=0)
+    model = _net()
 
     def loss_fn(m, b, dev):
-        return sum(task_losses(m(b["x"].to(dev)), b, TASKS))
+        return torch.nn.functional.cross_entropy(m(b[0].to(dev)), b[1].to(dev))
 
-    res = fit(model, loader, loss_fn=loss_fn, optimizer=torch.optim.Adam(model.parameters()),
-              epochs=3, steps_per_epoch=steps, device=device, progress=False)  # fmt: skip
+    res = fit(model, DataLoader(data, batch_size=BATCH, shuffle=True), loss_fn=loss_fn,
+              optimizer=torch.optim.Adam(model.parameters()), epochs=3, steps_per_epoch=steps,
+              device=device, progress=False)  # fmt: skip
     seconds = sum(h["seconds"] for h in res.history[1:])  # the first epoch warms up
     return {"samples_per_s": round(2 * steps * BATCH / seconds, 1), "seconds": round(seconds, 2)}
 
@@ -83,16 +93,16 @@ def run(quick: bool = False) -> dict:
     one = _launch(1, 2, "cpu", steps)
     two = _launch(2, 1, "cpu", steps)
     out = {
-        "donet_train_samples_per_s_1proc_1thread": single["samples_per_s"],
-        "donet_train_samples_per_s_1proc_2threads": one["samples_per_s"],
-        "donet_train_samples_per_s_2proc_1thread": two["samples_per_s"],
+        "cnn_train_samples_per_s_1proc_1thread": single["samples_per_s"],
+        "cnn_train_samples_per_s_1proc_2threads": one["samples_per_s"],
+        "cnn_train_samples_per_s_2proc_1thread": two["samples_per_s"],
         "speedup_2proc": round(two["samples_per_s"] / one["samples_per_s"], 2),
         "global_batch": BATCH,
         "steps_timed": 2 * steps,
         "load_average": os.getloadavg(),
     }
     if torch.cuda.is_available():
-        out["donet_train_samples_per_s_1gpu"] = _launch(1, 2, "cuda", steps)["samples_per_s"]
+        out["cnn_train_samples_per_s_1gpu"] = _launch(1, 2, "cuda", steps)["samples_per_s"]
     return out
 
 

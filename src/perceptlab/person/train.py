@@ -28,15 +28,14 @@ The same command runs as ``torchrun --nproc_per_node=K -m perceptlab.person.trai
 :func:`perceptlab.train.fit` then trains each point with DistributedDataParallel over the
 K processes (the global batch stays ``--batch-size``) and only rank 0 writes files. A
 killed run resumes from its last checkpoint when started again. ``--device cuda`` trains
-with the fast path's mixed precision (``--precision auto``: bf16 where the GPU has it,
-else fp16, refused by the weighting step, which has no gradient scaler).
+with the fast path's mixed precision (``--precision auto``: bf16 where the GPU or CPU has
+it; fp16 is refused: the loss-weighting step has no gradient scaler).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import shutil
 import sys
@@ -50,7 +49,6 @@ from perceptlab import accel
 from perceptlab import distributed as ddp
 from perceptlab.io import write_json
 from perceptlab.person import formats as nicr
-from perceptlab.person.batches import task_mask
 from perceptlab.person.evaluation import best_threshold, predict
 from perceptlab.person.experiments import SplitCache
 from perceptlab.person.export import net_config, save_person_net
@@ -59,7 +57,7 @@ from perceptlab.person.lr_grid import best_point, check_grid, grid_points, parse
 from perceptlab.person.models import INPUT_SIZES, TASKS, build_person_net
 from perceptlab.person.training import TrainConfig, split_metrics, train_person_net
 from perceptlab.seeding import resolve_device
-from perceptlab.train import checkpoint, defaults
+from perceptlab.train import checkpoint
 from perceptlab.weighting import METHODS
 
 # methods that back-propagate each task alone: DDP allows one backward per forward
@@ -78,6 +76,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--tasks", default=",".join(TASKS), help="comma-separated subset of "
                    f"{','.join(TASKS)}")  # fmt: skip
     p.add_argument("--epochs", type=int, default=5)
+    p.add_argument("--steps-per-epoch", type=int, default=None,
+                   help="optimizer steps per epoch (default: one pass over the data)")  # fmt: skip
     p.add_argument("--batch-size", type=int, default=64, help="global batch (all processes)")
     p.add_argument("--grid", default="adam@0.001",
                    help="grid points 'opt@lr,...' or 'paper' (section V-A's 9 points)")  # fmt: skip
@@ -137,10 +137,15 @@ def base_config(args) -> TrainConfig:
     if world > 1 and args.weighting in _PER_TASK_BACKWARD:
         _fail(f"--weighting {args.weighting} back-propagates each task alone, which "
               "DistributedDataParallel does not allow; run it in one process")  # fmt: skip
+    if args.steps_per_epoch is not None and args.steps_per_epoch < 1:
+        _fail(f"--steps-per-epoch must be >= 1, got {args.steps_per_epoch}")
+    if args.precision == "fp16":
+        _fail("--precision fp16: the loss-weighting step has no gradient scaler; use bf16")
     return TrainConfig(backbone=args.backbone, tasks=tasks, input_size=tuple(size),
                        epochs=args.epochs, batch_size=args.batch_size,
                        weighting=args.weighting, weights=weights, seed=args.seed,
-                       max_train=args.max_train)  # fmt: skip
+                       max_train=args.max_train, steps_per_epoch=args.steps_per_epoch,
+                       precision=args.precision)  # fmt: skip
 
 
 def lambdas_to_weights(text: str, tasks: tuple[str, ...]) -> tuple[tuple[str, float], ...]:
@@ -208,26 +213,14 @@ def load_splits(data_dir: Path, size) -> dict:
     return SplitCache(records)[size]
 
 
-def _samples_per_epoch(cfg: TrainConfig, train) -> int:
-    useful = torch.zeros(len(train["x"]), dtype=torch.bool)
-    for t in cfg.tasks:
-        useful |= task_mask(train, t)
-    n = int(useful.sum())
-    n = min(n, cfg.max_train) if cfg.max_train is not None else n
-    return math.ceil(n / cfg.batch_size) * cfg.batch_size
-
-
-def train_point(cfg: TrainConfig, data: dict, root: Path, device: str, fast) -> dict:
+def train_point(cfg: TrainConfig, data: dict, root: Path, device: str) -> dict:
     """Train (or resume) one grid point on every process; rank 0 writes its
     ``<key>.point.json`` as the notebook's grid search does. Returns its summary."""
     ctx = ddp.context()
     t0 = time.perf_counter()
-    with defaults(fast=fast):
-        res = train_person_net(cfg, data["train"], data["valid"], checkpoint_root=root,
-                               device=device)  # fmt: skip
+    res = train_person_net(cfg, data["train"], data["valid"], checkpoint_root=root, device=device)
     wall = time.perf_counter() - t0
     record = {"val": dict(res.val), "test": split_metrics(res, data["test"], device)}
-    seconds = sum(h["seconds"] for h in res.history)  # with a resumed run's earlier epochs
     summary = {
         "point": point_key(cfg.optimizer, cfg.lr),
         "key": cfg.key(),
@@ -236,7 +229,7 @@ def train_point(cfg: TrainConfig, data: dict, root: Path, device: str, fast) -> 
         **record,
         "wall_s": wall,
         "epoch_seconds": [h["seconds"] for h in res.history],
-        "train_samples_per_s": _samples_per_epoch(cfg, data["train"]) * cfg.epochs / seconds,
+        "budget": res.budget,  # steps, samples, seconds (a resumed run's earlier epochs too)
     }
     if ctx.is_main:
         write_json(root / f"{cfg.key()}.point.json", record)
@@ -272,7 +265,8 @@ def collect(base: TrainConfig, points, data: dict, out: Path, device: str, *, pr
     model.to(device)
     thr = 0.5
     if "person" in cfg.tasks:  # as train_person_net chooses it: best F1 on validation
-        val_pred = predict(model, data["valid"], device)
+        fast = accel.resolve(cfg.precision, device=device, model=model)
+        val_pred = predict(model, data["valid"], device, fast=fast)
         thr = best_threshold(val_pred["person_prob"], data["valid"]["person"].numpy())
     config = net_config(cfg.backbone, cfg.tasks, cfg.input_size, point=chosen, threshold=thr,
                         weights=dict(cfg.weights or {}), weighting=cfg.weighting,
@@ -329,11 +323,12 @@ def main(argv=None) -> int:
     runs = {}
     for opt, lr in todo:
         cfg = replace(base, optimizer=opt, lr=lr)
-        s = train_point(cfg, data, root, device, fast)
+        s = train_point(cfg, data, root, device)
         runs[s["point"]] = s
         say(f"point {s['point']} ({s['key']}): best epoch {s['best_epoch']} of {cfg.epochs}; "
             f"val {_short(s['val'])}; test {_short(s['test'])}; {s['wall_s']:.1f} s, "
-            f"{s['train_samples_per_s']:.1f} train samples/s")  # fmt: skip
+            f"{s['budget']['steps']} steps, {s['budget']['samples_per_s']} train samples/s "
+            "(rank 0's epoch times)")  # fmt: skip
     if ctx.is_main and (args.collect or (args.point is None and args.point_index is None)):
         extra = {"fast": fast.describe(), "world_size": ctx.world_size, "device": device,
                  "command": sys.argv, "runs": runs, "load_average": os.getloadavg()}  # fmt: skip

@@ -26,8 +26,6 @@ The package: ``checkpoint`` (resume from and write the checkpoint folder), ``epo
 
 from __future__ import annotations
 
-import contextlib
-import contextvars
 import copy
 import functools
 import time
@@ -45,7 +43,6 @@ from perceptlab.train.checkpoint import Progress, cpu_state
 from perceptlab.train.checkpoint import load as _load  # noqa: F401  (used by person.export)
 from perceptlab.train.checkpoint import load_model_state as _load_model_state  # noqa: F401
 from perceptlab.train.epoch import (
-    AutocastForward,
     default_step,
     evaluate_epoch,
     move_batch,
@@ -54,25 +51,7 @@ from perceptlab.train.epoch import (
 from perceptlab.train.rng import Cycler, rng_state, set_rng_state
 from perceptlab.train.selection import check_select, select_index
 
-__all__ = ["FitResult", "defaults", "fit"]
-
-_DEFAULT_FAST: contextvars.ContextVar[FastPath | None] = contextvars.ContextVar(
-    "perceptlab_fit_fast", default=None
-)
-
-
-@contextlib.contextmanager
-def defaults(*, fast: FastPath | None = None):
-    """The fast path of every :func:`fit` call inside the block that passes none.
-
-    For library code that calls fit without exposing ``fast`` (a command-line tool runs
-    a paper package's training function under it); an explicit ``fast=`` still wins.
-    """
-    token = _DEFAULT_FAST.set(fast)
-    try:
-        yield
-    finally:
-        _DEFAULT_FAST.reset(token)
+__all__ = ["FitResult", "fit"]
 
 
 @dataclass
@@ -161,21 +140,19 @@ def fit(
         ``seed_everything(seed)`` is called first, so the same seed gives the same
         history.
     fast
-        A :class:`perceptlab.accel.FastPath` (default: the one of an enclosing
-        :func:`defaults` block, else eager fp32), for fit's device type. The model is put
-        in its memory layout; the default step's ``loss_fn`` runs under its autocast (the
-        loss is cast back to fp32 before backward; fp16 uses a gradient scaler); a
-        ``step_fn`` gets a model whose forward runs under the autocast and returns fp32
-        outputs (fp16 is refused there: the scaler would be the step function's). On
-        CUDA every batch is copied through pinned memory with ``non_blocking``.
-        ``evaluate`` runs in fp32 unless it enters ``fast.autocast()`` itself.
-        ``fast.compile`` is refused (it renames the checkpoint keys).
+        A :class:`perceptlab.accel.FastPath` (default: eager fp32) for fit's device type.
+        The model is put in its memory layout, the default step's ``loss_fn`` runs under
+        its autocast (the loss is cast back to fp32 before backward; fp16 uses a gradient
+        scaler). A ``step_fn`` or ``evaluate`` that wants the low precision enters
+        ``fast.autocast()`` itself. ``fast.compile`` compiles the model in place, so the
+        checkpoints keep the eager model's keys. On CUDA every batch is copied to the
+        device through pinned memory with ``non_blocking`` before the step sees it.
     distributed
         None (default): under ``torchrun`` with ``WORLD_SIZE`` > 1, train with
         DistributedDataParallel over all processes (:mod:`perceptlab.distributed`);
         otherwise, and with False, this one process alone. Under DDP ``train_loader`` is
         sharded by rank (each optimizer step sees the same global batch as one
-        process would), batch norm becomes SyncBatchNorm during training, the logged
+        process would), batch norm is synchronized during training, the logged
         means are averaged over the processes, ``evaluate`` runs on rank 0 only (with
         the plain model) and its metrics are sent to all, and only rank 0 writes the
         checkpoint files, which carry every process's RNG state: after any process is
@@ -197,8 +174,11 @@ def fit(
         torch.manual_seed(seed + ddp.RANK_SEED_STRIDE * ctx.rank)
     device = ddp.rank_device(device, ctx)
     model.to(device)
-    fast = fast or _DEFAULT_FAST.get() or FastPath(device_type=device.type)
-    _check_fast(fast, device, step_fn)
+    fast = fast or FastPath(device_type=device.type)
+    if fast.device_type != device.type:
+        raise ValueError(
+            f"fast path is for device type {fast.device_type!r}, fit runs on {device.type!r}"
+        )
     fast.prepare(model)
     scaler = torch.amp.GradScaler(device.type) if fast.needs_grad_scaler else None
     ckpt_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
@@ -223,22 +203,15 @@ def fit(
                 cycler.restore(prog.cycler, prog.rng)
             else:
                 set_rng_state(prog.rng, loader)
-        # the step function's model: DDP's wrapper; for a step_fn under a low precision,
-        # one whose forward runs under autocast
-        step_net = (
-            AutocastForward(net, fast)
-            if step_fn is not None and fast.dtype != torch.float32
-            else net
-        )
         on_gpu = device.type == "cuda"
 
         def step(batch, i, *, epoch):
             if on_gpu:  # pinned host memory, copy overlapping the previous step
                 batch = move_batch(batch, device, pin=True)
             if step_fn is not None:
-                logs = dict(step_fn(step_net, batch, optimizer, device, epoch) or {})
+                logs = dict(step_fn(net, batch, optimizer, device, epoch) or {})
                 return float(logs.pop("loss", float("nan"))), logs
-            return default_step(step_net, batch, loss_fn=loss_fn, optimizer=optimizer,
+            return default_step(net, batch, loss_fn=loss_fn, optimizer=optimizer,
                                 device=device, fast=fast, scaler=scaler, grad_clip=grad_clip,
                                 where=f"epoch {epoch}, batch {i}")  # fmt: skip
 
@@ -313,20 +286,6 @@ def _write_checkpoint(ckpt_dir, prog, ctx, *, loader, cycler, **kw) -> None:
         checkpoint.write(ckpt_dir, prog, ranks=ranks, **kw)
     if ctx.active:
         ddp.barrier()
-
-
-def _check_fast(fast: FastPath, device: torch.device, step_fn) -> None:
-    if fast.compile:
-        raise ValueError("fit does not compile models (checkpoint keys would change)")
-    if fast.device_type != device.type:
-        raise ValueError(
-            f"fast path is for device type {fast.device_type!r}, fit runs on {device.type!r}"
-        )
-    if step_fn is not None and fast.needs_grad_scaler:
-        raise ValueError(
-            "fp16 with a step_fn: the step function owns backward and would need the "
-            "gradient scaler; use bf16 (same exponent range as fp32) or fp32"
-        )
 
 
 def _check_arguments(epochs, scheduler_interval, loss_fn, step_fn, optimizer, steps_per_epoch):
