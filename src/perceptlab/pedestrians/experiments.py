@@ -299,3 +299,43 @@ if __name__ == "__main__":
     a = ap.parse_args()
     for k, v in assemble_real_demo(a.out, a.real, a.seed).items():
         print(f"{k}: {v}")
+
+
+def action_metrics(runs: list[dict], data: ChapterData, S, train, val, fast) -> dict:
+    """metrics.json's ``action_recognition`` block: the first graph's first seed (the
+    model of the later sections), mean / std over that graph's seeds, the reference
+    graph's validation accuracy when both were trained, and every run's numbers."""
+    from perceptlab.profiling.timing import count_parameters
+
+    main, first = runs[0], runs[0]["layout"]
+
+    def stats(key, layout=first):
+        return summarise(runs, key).get(layout)
+
+    def r4(x):
+        return None if x is None else round(float(x), 4)
+
+    return {
+        "train_accuracy": r4(main["train_top1"]),
+        "val_accuracy": r4(main["val_top1"]),
+        "val_top1": stats("val_top1"),
+        "val_top5": stats("val_top5"),
+        "val_top1_reference": None
+        if first == "openpose-reference"
+        else stats("val_top1", "openpose-reference"),
+        "per_pedestrian": stats("per_pedestrian"),
+        "holistic": stats("holistic"),
+        "per_pedestrian_val_accuracy": r4(main.get("per_pedestrian")),
+        "holistic_val_accuracy": r4(main.get("holistic")),
+        "best_epoch": main["best_epoch"],
+        "epochs": S.epochs,
+        "model": S.model_size,
+        "parameters": count_parameters(main["model"]),
+        "n_train": int(len(train[1])),
+        "n_val": int(len(val[1])),
+        "n_classes": len(data.classes),
+        "kinetics": data.kind == "kinetics",
+        "data_found": data.found,
+        "fast_path": fast.describe(),
+        "runs": run_records(runs),
+    }

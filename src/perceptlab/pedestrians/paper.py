@@ -85,7 +85,7 @@ REFERENCE_DIFFERENCES = [
         "ours": "bf16 autocast on CPUs with AMX / AVX-512 BF16 (fp32 weights and loss)",
         "reference code": "fp32 on GPU",
         "paper / thesis": "not stated",
-        "why": "measured about 1.8x faster per step here (see the notes)",
+        "why": "measured 1.8x the fp32 rate per step, 1.2-1.8x per epoch, on this CPU",
     },
 ]
 
