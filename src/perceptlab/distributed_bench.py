@@ -96,7 +96,10 @@ def run(quick: bool = False) -> dict:
         "cnn_train_samples_per_s_1proc_1thread": single["samples_per_s"],
         "cnn_train_samples_per_s_1proc_2threads": one["samples_per_s"],
         "cnn_train_samples_per_s_2proc_1thread": two["samples_per_s"],
-        "speedup_2proc": round(two["samples_per_s"] / one["samples_per_s"], 2),
+        # against the faster single-process setting (on a loaded machine: one thread)
+        "speedup_2proc": round(
+            two["samples_per_s"] / max(one["samples_per_s"], single["samples_per_s"]), 2
+        ),
         "global_batch": BATCH,
         "steps_timed": 2 * steps,
         "load_average": os.getloadavg(),
