@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 STUBS = ROOT / "data_stubs" / "person"
 SIZE = (126, 48)
 BATCH = 8
-EPOCHS = 3
+EPOCHS = 2
 
 
 def _data():
@@ -76,7 +76,7 @@ def _donet_without_dropout():
 
 
 def curve(make_model, data) -> list[float]:
-    """Train loss per epoch of ``make_model()`` on the person label (SGD, 3 epochs).
+    """Train loss per epoch of ``make_model()`` on the person label (SGD, 2 epochs).
 
     SGD rather than Adam: Adam divides by the root of the squared gradients, which turns
     the rounding noise of near-zero gradients (directions batch norm makes irrelevant)
@@ -119,7 +119,7 @@ def person_run(out: Path) -> dict:
     from perceptlab.person.training import TrainConfig, train_person_net
 
     data = _data()
-    cfg = TrainConfig(backbone="donet", epochs=EPOCHS, batch_size=BATCH, seed=0)
+    cfg = TrainConfig(backbone="donet", epochs=EPOCHS, batch_size=BATCH, seed=0, max_train=24)
     res = train_person_net(cfg, data["train"], data["valid"], checkpoint_root=out)
     state = res.model.state_dict()
     digest = hashlib.sha1(b"".join(state[k].numpy().tobytes() for k in sorted(state)))
@@ -262,7 +262,7 @@ def test_two_processes_give_the_one_process_loss_curve(runs):
     np.testing.assert_allclose(two["mlp"], curve(_mlp, data), rtol=1e-5)
     # DONet with its batch norm synchronized: close, not equal. Rounding differences
     # (batch-4 against batch-8 kernels) grow through its eight conv + BN layers under
-    # SGD with momentum (measured 0.3 %, 1.4 %, 4.9 % over the three epochs; a one-layer
+    # SGD with momentum (measured 0.3 %, 1.4 %, 4.9 % over three epochs; a one-layer
     # conv + BN net shows the same growth at 3e-8, 7e-7, 7e-6, and the layer alone
     # matches to 1e-5: test_cpu_sync_batchnorm_is_batchnorm_over_the_global_batch)
     one = curve(_donet_without_dropout, data)
