@@ -237,12 +237,18 @@ def atomic_path(path: str | os.PathLike, *, fsync: bool = True) -> Iterator[Path
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary file beside it, then rename).
+
+    A reader sees either the old file or the complete new one, never a partial write.
+    Returns ``path`` as a :class:`~pathlib.Path`.
+    """
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
     return Path(path)
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` as UTF-8 to ``path`` atomically; see :func:`write_bytes`."""
     return write_bytes(path, text.encode("utf-8"))
 
 

@@ -95,6 +95,11 @@ def pick(name: str, value: Any, profile: str, **by_profile: Any) -> Any:
 
 
 def git_commit() -> str:
+    """The repository's short commit hash, with ``+dirty`` when tracked files are modified.
+
+    Recorded in each run's metrics so a result can be traced to the code that made it;
+    ``"unknown"`` when git is missing or the tree is not a checkout.
+    """
     try:
         out = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"],
@@ -342,6 +347,7 @@ class Params:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The declared parameter names, in declaration order."""
         return tuple(self.params)
 
     def resolve(self, profile: str, values: dict[str, Any]) -> Settings:

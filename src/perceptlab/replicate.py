@@ -15,6 +15,10 @@ from perceptlab.notebook import PROFILES, repo_root
 
 
 def notebooks(prefix: str = ""):
+    """The repository's numbered notebooks (``NN_*.ipynb``) whose stem starts with ``prefix``.
+
+    Sorted by name; exits with a message naming ``prefix`` when none matches.
+    """
     nb_dir = repo_root() / "notebooks"
     found = sorted(p for p in nb_dir.glob("[0-9][0-9]_*.ipynb") if p.stem.startswith(prefix))
     if not found:
@@ -23,6 +27,10 @@ def notebooks(prefix: str = ""):
 
 
 def main(argv=None) -> int:
+    """Command line: execute the chosen notebooks with papermill, then write the report.
+
+    A failing notebook does not stop the others; the return code is 1 when any failed.
+    """
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--profile", default="full", choices=PROFILES)
     ap.add_argument("--nb", default="", help="run only notebooks whose name starts with this")

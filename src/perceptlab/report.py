@@ -62,6 +62,12 @@ def table_markdown(table: list[dict]) -> str:
 
 
 def render_section(rec: dict) -> str:
+    """One notebook's metrics record -> its Markdown section of the report.
+
+    The section gives the data mode, profile, seed, device, runtime, commit and date, the
+    comparison table (:func:`table_markdown`), each claim with its verdict and evidence,
+    and the notebook's caveats. ``rec`` must hold ``notebook`` and ``table``.
+    """
     lines = [f"## {rec['notebook']}: {rec.get('title', '')}", ""]
     lines.append(
         f"Data: **{rec.get('data', '?')}** (profile `{rec.get('profile', '?')}`), "
@@ -85,6 +91,12 @@ def render_section(rec: dict) -> str:
 
 
 def render_report(records: list[dict], bench: dict | None = None) -> str:
+    """The whole report as Markdown: a summary table, one section per record, benchmarks.
+
+    The summary counts per notebook how many claims were reproduced out of those testable
+    on the data that ran. ``bench`` (the contents of ``bench.json``, or None) is appended
+    verbatim as JSON.
+    """
     head = [
         "# perceptlab: results report",
         "",
@@ -115,6 +127,11 @@ def render_report(records: list[dict], bench: dict | None = None) -> str:
 
 
 def write_report(results_dir: Path | None = None) -> Path:
+    """Render ``<results_dir>/REPORT.md`` from the metrics files there; returns its path.
+
+    ``results_dir`` defaults to the repository's ``results/``. Benchmark tracebacks are
+    left out of the report (they stay in ``bench.json``). The file is written atomically.
+    """
     results_dir = Path(results_dir or repo_root() / "results")
     bench_path = results_dir / "bench.json"
     bench = read_json(bench_path) if bench_path.exists() else None

@@ -32,6 +32,7 @@ def regenerate(package: str, root: Path | None = None, seed: int = 0) -> Path | 
 
 
 def main(argv=None) -> int:
+    """Command line: regenerate the stubs of the packages named (default: all of them)."""
     names = (argv if argv else sys.argv[1:]) or PACKAGES
     for name in names:
         out = regenerate(name)
