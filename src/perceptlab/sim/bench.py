@@ -13,11 +13,16 @@ from perceptlab.sim.scenes import benchmark_room
 
 
 def run(quick: bool = False) -> dict:
+    """Time the renderer on :func:`~perceptlab.sim.scenes.benchmark_room` at 320 x 240 px.
+
+    One warm-up frame, then 30 frames (5 with ``quick``) on one BLAS/OpenMP thread.
+    Returns frames/s and the median frame time in ms of those repeats, with the counts.
+    """
     prims, T_cw = benchmark_room(0)
     cam = PinholeCamera.from_fov(320, 240, 70)
     render(prims, cam, T_cw)  # warm-up: builds the ray cache
     times = []
-    with threadpool_limits(1):  # the issue asks for single-threaded frames/s
+    with threadpool_limits(1):  # one thread: a per-core figure, comparable across machines
         for _ in range(5 if quick else 30):
             t0 = time.perf_counter()
             render(prims, cam, T_cw)

@@ -93,6 +93,11 @@ class BodyShape:
     build: float = 1.0
 
     def length(self, name: str) -> float:
+        """Length in m of the segment ``name`` (e.g. ``"thigh"``, ``"forearm"``, ``"head_r"``).
+
+        A fixed fraction of the standing height; ``head_r`` is the head's radius and
+        ``shoulder_w``/``hip_w`` are full widths. An unknown name raises ``KeyError``.
+        """
         fractions = {
             "hip": 0.53,
             "thigh": 0.245,

@@ -33,6 +33,7 @@ class PinholeCamera:
 
     @classmethod
     def from_intrinsics(cls, fx, fy, cx, cy, width, height) -> PinholeCamera:
+        """From focal lengths ``fx``, ``fy`` and principal point ``cx``, ``cy`` in pixels."""
         return cls(np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], float), int(width), int(height))
 
     @classmethod
@@ -54,18 +55,22 @@ class PinholeCamera:
 
     @property
     def fx(self) -> float:
+        """Focal length along x in pixels, ``K[0, 0]``."""
         return float(self.K[0, 0])
 
     @property
     def fy(self) -> float:
+        """Focal length along y in pixels, ``K[1, 1]``."""
         return float(self.K[1, 1])
 
     @property
     def cx(self) -> float:
+        """Principal point x in pixels, ``K[0, 2]``."""
         return float(self.K[0, 2])
 
     @property
     def cy(self) -> float:
+        """Principal point y in pixels, ``K[1, 2]``."""
         return float(self.K[1, 2])
 
     @cached_property

@@ -65,13 +65,19 @@ class Rectangle:
 
     @property
     def normal(self) -> np.ndarray:
+        """World-frame unit normal ``u x v`` (3,); the rectangle is seen from both sides."""
         return np.cross(self.u, self.v)
 
     def obb(self) -> np.ndarray:
+        """(8, 3) world-frame corners in m of a box that encloses the primitive."""
         axes = np.stack([self.u, self.v, self.normal], 1)
         return _box_corners(self.center, axes, np.array([*self.half, 1e-6]))
 
     def intersect(self, T_cw, d, near):
+        """Depth (M,) in m of the first hit beyond ``near`` of camera-frame rays ``d`` (M, 3).
+
+        ``d`` has z = 1 and ``T_cw`` (4, 4) maps world to camera; inf where a ray misses.
+        """
         c, n = _cam(T_cw, self.center), T_cw[:3, :3] @ self.normal
         u, v = T_cw[:3, :3] @ self.u, T_cw[:3, :3] @ self.v
         dn = d @ n
@@ -82,6 +88,10 @@ class Rectangle:
         return np.where(ok, t, _INF)
 
     def surface(self, T_cw, p):
+        """Camera-frame unit normals (M, 3) and colours (M, 3) uint8 at hit points ``p`` (M, 3).
+
+        ``p`` are camera-frame points in m on this primitive, ``T_cw`` (4, 4) world to camera.
+        """
         R = T_cw[:3, :3]
         q = p - _cam(T_cw, self.center)
         colors = self.texture.sample(
@@ -107,9 +117,14 @@ class Box:
         self.R = np.asarray(self.R, float)
 
     def obb(self) -> np.ndarray:
+        """(8, 3) world-frame corners in m of a box that encloses the primitive."""
         return _box_corners(self.center, self.R, self.half)
 
     def intersect(self, T_cw, d, near):
+        """Depth (M,) in m of the first hit beyond ``near`` of camera-frame rays ``d`` (M, 3).
+
+        ``d`` has z = 1 and ``T_cw`` (4, 4) maps world to camera; inf where a ray misses.
+        """
         axes = T_cw[:3, :3] @ self.R
         o = -(_cam(T_cw, self.center) @ axes)  # camera centre in box coordinates
         dl = d @ axes
@@ -122,6 +137,10 @@ class Box:
         return np.where((tn <= tf) & (tn > near), tn, _INF)
 
     def surface(self, T_cw, p):
+        """Camera-frame unit normals (M, 3) and colours (M, 3) uint8 at hit points ``p`` (M, 3).
+
+        ``p`` are camera-frame points in m on this primitive, ``T_cw`` (4, 4) world to camera.
+        """
         axes = T_cw[:3, :3] @ self.R
         pl = (p - _cam(T_cw, self.center)) @ axes
         k = np.argmax(np.abs(pl) / self.half, axis=1)
@@ -149,15 +168,24 @@ class Ellipsoid:
         self.R = np.asarray(self.R, float)
 
     def obb(self) -> np.ndarray:
+        """(8, 3) world-frame corners in m of a box that encloses the primitive."""
         return _box_corners(self.center, self.R, self.radii)
 
     def intersect(self, T_cw, d, near):
+        """Depth (M,) in m of the first hit beyond ``near`` of camera-frame rays ``d`` (M, 3).
+
+        ``d`` has z = 1 and ``T_cw`` (4, 4) maps world to camera; inf where a ray misses.
+        """
         axes = T_cw[:3, :3] @ self.R
         o = -(_cam(T_cw, self.center) @ axes) / self.radii
         dl = (d @ axes) / self.radii
         return _first_positive_root((dl * dl).sum(1), dl @ o, o @ o - 1.0, near)
 
     def surface(self, T_cw, p):
+        """Camera-frame unit normals (M, 3) and colours (M, 3) uint8 at hit points ``p`` (M, 3).
+
+        ``p`` are camera-frame points in m on this primitive, ``T_cw`` (4, 4) world to camera.
+        """
         axes = T_cw[:3, :3] @ self.R
         pl = (p - _cam(T_cw, self.center)) @ axes
         n = (pl / self.radii**2) @ axes.T
@@ -193,11 +221,16 @@ class Capsule:
         self.radius = float(self.radius)
 
     def obb(self) -> np.ndarray:
+        """(8, 3) world-frame corners in m of a box that encloses the primitive."""
         lo = np.minimum(self.a, self.b) - self.radius
         hi = np.maximum(self.a, self.b) + self.radius
         return _box_corners((lo + hi) / 2, np.eye(3), (hi - lo) / 2)
 
     def intersect(self, T_cw, d, near):
+        """Depth (M,) in m of the first hit beyond ``near`` of camera-frame rays ``d`` (M, 3).
+
+        ``d`` has z = 1 and ``T_cw`` (4, 4) maps world to camera; inf where a ray misses.
+        """
         a, b, r = _cam(T_cw, self.a), _cam(T_cw, self.b), self.radius
         dd = (d * d).sum(1)
         best = np.minimum(
@@ -217,6 +250,10 @@ class Capsule:
         return best
 
     def surface(self, T_cw, p):
+        """Camera-frame unit normals (M, 3) and colours (M, 3) uint8 at hit points ``p`` (M, 3).
+
+        ``p`` are camera-frame points in m on this primitive, ``T_cw`` (4, 4) world to camera.
+        """
         a, b = _cam(T_cw, self.a), _cam(T_cw, self.b)
         axis = b - a
         L2 = max(axis @ axis, 1e-18)

@@ -110,7 +110,7 @@ def clutter_boxes(
 
 
 def benchmark_room(seed: int = 0):
-    """The renderer benchmark of the foundation issue: 12 textured planes and 10 boxes.
+    """The renderer's benchmark scene: 12 textured planes and 10 boxes.
 
     A 6 x 6 x 3 m room (6 planes), six posters/sheets on its walls, ten clutter boxes.
     Returns (primitives, T_cw) with the camera in a corner looking across the room.

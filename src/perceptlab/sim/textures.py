@@ -29,6 +29,7 @@ class Texture:
 
     @property
     def is_solid(self) -> bool:
+        """True for a one-texel (1, 1, 3) image: the whole surface has a single colour."""
         return self.image.shape[:2] == (1, 1)
 
     def sample(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
