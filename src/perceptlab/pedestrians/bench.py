@@ -16,6 +16,12 @@ from perceptlab.profiling.timing import measure_latency
 
 
 def run(quick: bool = False, threads: int = 1) -> dict:
+    """Frames/s and median ms per frame of the pipeline and the tracker for 1, 5, 9 people.
+
+    Pipeline keys ``{full|tiny}_{n}_pedestrians_{one_by_one|batched}_{fps|median_ms}``
+    for the full and the tiny ST-GCN; tracker keys ``tracker_{n}_pedestrians_fps`` over
+    20-frame tracks. 10 timed repeats after one warm-up (3 with ``quick``).
+    """
     out: dict = {"threads": threads, "track_frames": 20}
     for size in ("full", "tiny"):
         models = build_models(tiny=size == "tiny", seed=0)

@@ -302,6 +302,7 @@ class OpenPoseJsonSource:
         self.root = Path(root)
 
     def load(self) -> tuple[dict, list[Clip]]:
+        """(the ``dataset.json`` index, the clips) read from ``root``; see :func:`load_dataset`."""
         return load_dataset(self.root)
 
 
@@ -317,6 +318,7 @@ class TwinSource(OpenPoseJsonSource):
         self.config, self.progress = dict(config), progress
 
     def is_current(self) -> bool:
+        """True when ``root/dataset.json`` exists, parses and records this source's config."""
         idx = self.root / "dataset.json"
         try:
             return idx.exists() and json.loads(idx.read_text()).get("config") == self.config
@@ -324,6 +326,10 @@ class TwinSource(OpenPoseJsonSource):
             return False
 
     def load(self) -> tuple[dict, list[Clip]]:
+        """Generate the twin into ``root`` unless it is current, then read it back.
+
+        Returns (the ``dataset.json`` index, the clips), as :meth:`OpenPoseJsonSource.load`.
+        """
         # built in a temporary sibling and swapped in whole; a changed config or an
         # unreadable index rebuilds
         cached_dir(

@@ -45,6 +45,7 @@ class ChapterData:
 
     @property
     def clips(self) -> list:
+        """All clips of all splits in one list, split by split in ``by_split`` order."""
         return [c for cs in self.by_split.values() for c in cs]
 
 

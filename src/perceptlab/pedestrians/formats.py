@@ -100,6 +100,11 @@ def read_json(path) -> tuple[object, str]:
 
 
 def key_lines(text: str, key: str) -> list[int]:
+    """1-based line numbers in a JSON ``text`` of each occurrence of the key ``"key"``.
+
+    Used to name the line of the n-th person's entry in an error message, since ``json``
+    does not report where a parsed value came from.
+    """
     return [text.count("\n", 0, m.start()) + 1 for m in re.finditer(f'"{key}"', text)]
 
 

@@ -146,4 +146,5 @@ def partitions(layout: str = "yan") -> np.ndarray:
 
 
 def node_names() -> tuple[str, ...]:
+    """The 18 OpenPose keypoint names in node order (node i of the graph is name i)."""
     return OPENPOSE18

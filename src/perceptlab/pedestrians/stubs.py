@@ -31,5 +31,6 @@ FULL_CONFIG = {
 
 
 def write_stubs(out_dir: Path, seed: int = 0) -> Path:
+    """Write the tiny twin (:data:`TINY_CONFIG` with ``seed``) into ``out_dir``; returns it."""
     config = {**TINY_CONFIG, "seed": seed}
     return write_dataset(Path(out_dir), generate_twin(config), config)
