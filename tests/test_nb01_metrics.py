@@ -1,4 +1,5 @@
-"""Notebook 01 on profile tiny: the metrics the issue asks for, with sane values."""
+"""Notebook 01 on profile tiny: every regressor scored, the error metrics positive, the
+feature and split sizes, the paper's printed numbers in the table, and evidence for each claim."""
 
 from __future__ import annotations
 

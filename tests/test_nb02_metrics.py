@@ -1,4 +1,6 @@
-"""Notebook 02 on the tiny stub: the metrics the issue lists, in sane ranges, and its claims."""
+"""Notebook 02 on the tiny stub: classifier and baseline metrics in their ranges, the chance
+yardstick, the paper's numbers in the table, the claims left undecided on stub data, and a
+bad parameter failing at once with its name."""
 
 from __future__ import annotations
 

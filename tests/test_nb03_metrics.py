@@ -1,4 +1,6 @@
-"""Notebook 03 (paper 004) on the tiny stubs: the metrics.json keys of issue 5 and sane values."""
+"""Notebook 03 (paper 004) on the tiny stubs: per image set the single-model and ensemble RMSE,
+per-domain median errors and physical units, the scaling said in the notes, the paper's
+Table 2, and three decided claims."""
 
 from __future__ import annotations
 

@@ -1,4 +1,6 @@
-"""Notebook 04 on the tiny stubs: the metrics.json keys the issue asks for."""
+"""Notebook 04 on the tiny stubs: single-, dual- and triple-task results in their ranges, the
+weighting methods, best-epoch rules, detection and proposal recall, and that each reported
+Table I entry is the test metric of the learning rate chosen on its grid."""
 
 from __future__ import annotations
 

@@ -1,4 +1,6 @@
-"""Notebook 05 on profile tiny: the metrics.json structure of issue 9 section 7.
+"""Notebook 05 on profile tiny: matmul peak per thread count, Fig. 5 person-net rows, the
+multi-task vs single-task ratios, pedestrian frames/s and stage shares, each optimisation
+measured or failed with a reason, and the results table.
 
 Structure and positive finite numbers only: speed is measured, never asserted on.
 """
@@ -45,7 +47,7 @@ def test_person_nets_fig5_rows(record):
             assert _pos(e[k]), (name, k, e[k])
         assert e["batch"] == m["settings"]["batch"]
         assert e["hz"] == pytest.approx(1000 / e["batch20_ms_all_threads"])
-    # one row per backbone and CPU thread count, with the issue's columns
+    # one row per backbone and CPU thread count, with the latency-row columns
     rows = m["rows"]
     assert len(rows) == len(nets) * len(m["settings"]["threads"])
     for r in rows:

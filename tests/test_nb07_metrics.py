@@ -1,4 +1,5 @@
-"""Notebook 07 on profile tiny: the metrics the issue asks for, in sane ranges."""
+"""Notebook 07 on profile tiny: action-recognition accuracies, head-pose error and the
+Figure 5.7 proximity numbers in their ranges, and the table and claims."""
 
 import math
 

@@ -36,7 +36,7 @@ __all__ = [
     "time_models",
 ]
 
-# the columns of a results row (issue 9 section 1): key -> header
+# the columns of a latency row (one model at one batch size and thread count): key -> header
 ROW_COLUMNS = {
     "model": "model",
     "batch": "batch",

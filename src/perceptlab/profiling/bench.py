@@ -1,6 +1,6 @@
 """``make bench`` for notebook 05: the machine's ceiling and latency rows of reference nets.
 
-The rows of issue 9 section 1 (model, batch, threads, device, median ms, IQR, Hz, params,
+Latency rows (model, batch, threads, device, median ms, IQR, Hz, params,
 GFLOPs, share of peak), measured on torchvision classifiers with a one-channel (depth)
 stem, i.e. the backbones the person nets of paper 000 are built on. A shared module may
 not import a paper package, so the person nets themselves are timed in notebook 05; the
