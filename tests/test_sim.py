@@ -192,3 +192,27 @@ def test_sitting_pose_and_layouts():
     assert len(COCO17) == 17 and len(OPENPOSE18) == 18 and set(COCO17) <= set(j)
     prims = body_primitives(j, shape, class_id=9, instance_id=4)
     assert {p.instance_id for p in prims} == {4}
+
+
+def test_corner_claim_needs_a_blank_sheet_and_a_textured_poster():
+    from perceptlab.sim.chapter import corner_claim
+
+    ok = corner_claim({"white sheet": 0, "poster": 150, "bricks": 80})
+    assert ok["reproduced"] is True and ok["margin"] == 130 and "150" in ok["evidence"]
+    assert corner_claim({"white sheet": 3, "poster": 150})["reproduced"] is False
+    bare = corner_claim({"white sheet": 0, "poster": 20})  # the bar is "more than 20"
+    assert bare["reproduced"] is False and bare["verdict"] == "not reproduced"
+    with pytest.raises(ValueError, match="'poster'"):
+        corner_claim({"white sheet": 0})
+
+
+def test_notebook00_table_and_width_knob():
+    from perceptlab.sim.chapter import DECLARED, results_table
+
+    rows = results_table(1e-7, 2e-6, {"white sheet": 0, "poster": 42}, 0.05)
+    assert [r["ours"] for r in rows] == [1e-7, 2e-6, "0 / 42", 0.05]
+    assert all(r["paper"] is None and r["note"] for r in rows)
+    assert DECLARED.resolve("tiny", {}).width == 160
+    assert DECLARED.resolve("full", {"width": None}).width == 320
+    with pytest.raises(ValueError, match="width"):
+        DECLARED.resolve("tiny", {"width": 16})
