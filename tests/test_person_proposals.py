@@ -95,3 +95,64 @@ def test_recall_counts_missed_persons():
 def test_bad_depth_shape():
     with pytest.raises(ValueError, match="depth shape"):
         RegionProposer(KINECT2).propose(np.zeros((10, 10)))
+
+
+def _reference_clusters(rp, depth, plane):
+    """The point-cloud route the proposer avoids: (H, W, 3) points, masks, dot products."""
+    from scipy import ndimage
+
+    from perceptlab.person.proposals import OBJECT, STRUCTURE, label_points
+
+    pts = rp.camera.rays * depth[..., None]
+    valid = (depth > 0) & (depth < rp.max_range)
+    n, d = plane
+    labels = label_points(
+        pts @ n + d, valid, ground_tol=rp.ground_tol, fixed_height=rp.fixed_height
+    )
+    e1 = np.array([0.0, 0.0, 1.0]) - n[2] * n
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    r = rp.max_range
+    n1, n2 = int(np.ceil(r / rp.cell)), int(np.ceil(2 * r / rp.cell))
+
+    def cells(mask):
+        p = pts[mask]
+        i = np.floor((p @ e1) / rp.cell).astype(np.int64)
+        j = np.floor((p @ e2 + r) / rp.cell).astype(np.int64)
+        return np.where((i >= 0) & (i < n1) & (j >= 0) & (j < n2), i * n2 + j, -1)
+
+    obj = labels == OBJECT
+    oc, sc = cells(obj), cells(labels == STRUCTURE)
+    hist = np.bincount(oc[oc >= 0], minlength=n1 * n2)
+    fixed = np.zeros(n1 * n2, bool)
+    fixed[sc[sc >= 0]] = True
+    fixed = ndimage.binary_dilation(fixed.reshape(n1, n2), np.ones((3, 3), bool)).ravel()
+    comp = ndimage.label(((hist >= rp.min_cell_points) & ~fixed).reshape(n1, n2),
+                         structure=np.ones((3, 3)))[0].ravel()  # fmt: skip
+    out = np.zeros(labels.shape, np.int32)
+    out[obj] = np.where(oc >= 0, comp[np.maximum(oc, 0)], 0)
+    return labels, out
+
+
+def test_vectorised_proposer_matches_the_point_cloud_route():
+    from scipy import ndimage
+
+    from perceptlab.person.proposals import _dilate3
+
+    frame, T = _scene()
+    rp = RegionProposer(KINECT2)
+    for plane in (plane_from_pose(T), None):  # given, and estimated by RANSAC
+        props, labels, clusters = rp.propose(frame.depth, plane, return_labels=True)
+        if plane is None:
+            rng = np.random.default_rng(rp.seed)
+            pts = rp.camera.rays * frame.depth.astype(np.float32)[..., None]
+            valid = (frame.depth > 0) & (frame.depth < rp.max_range)
+            plane = ransac_ground_plane(pts[valid], rng)
+        ref_labels, ref_clusters = _reference_clusters(rp, frame.depth.astype(np.float32), plane)
+        assert np.array_equal(labels, ref_labels)
+        assert np.array_equal(clusters, ref_clusters) and clusters.max() >= 2
+    # the dilation is scipy's 3x3 binary dilation with a False border
+    grid = np.random.default_rng(0).random((7, 9)) > 0.8
+    padded = np.zeros((9, 11), bool)
+    padded[1:-1, 1:-1] = grid
+    assert np.array_equal(_dilate3(padded), ndimage.binary_dilation(grid, np.ones((3, 3), bool)))

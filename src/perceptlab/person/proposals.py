@@ -14,7 +14,7 @@ with unit normal ``n`` pointing up, so the height of a point ``p`` is ``n . p + 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
@@ -46,6 +46,45 @@ def plane_from_pose(T_cw: np.ndarray) -> tuple[np.ndarray, float]:
     return n, float(-n @ T_cw[:3, 3])
 
 
+class _ValidPoints:
+    """The camera-frame points of the valid pixels of a depth image, built on demand.
+
+    A pinhole camera's ray through pixel (row, col) is ``(u[col], v[row], 1)``, so a point
+    is ``depth * (u, v, 1)``; RANSAC only looks at a few thousand of them, so only those
+    are built. ``len`` and fancy indexing behave like the (N, 3) array ``pts[valid]``,
+    with the same float64 values.
+    """
+
+    def __init__(self, u: np.ndarray, v: np.ndarray, depth: np.ndarray, valid: np.ndarray):
+        self.u, self.v, self.width = u, v, depth.shape[1]
+        self.flat = np.flatnonzero(valid)
+        self.depth = depth.ravel()
+
+    def __len__(self) -> int:
+        return len(self.flat)
+
+    def __getitem__(self, idx) -> np.ndarray:
+        k = self.flat[idx]
+        d = self.depth[k].astype(float)
+        rows, cols = np.divmod(k, self.width)
+        return np.stack([self.u[cols] * d, self.v[rows] * d, d], axis=-1)
+
+
+def _ray_dot(u: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(H, W) dot products of every pixel's ray ``(u, v, 1)`` with the 3-vector ``a``."""
+    return (u * a[0])[None, :] + (v * a[1] + a[2])[:, None]
+
+
+def _dilate3(padded: np.ndarray) -> np.ndarray:
+    """3x3 binary dilation of ``padded[1:-1, 1:-1]`` (its one-cell frame must be False)."""
+    h, w = padded.shape[0] - 2, padded.shape[1] - 2
+    out = np.zeros((h, w), bool)
+    for dy in range(3):
+        for dx in range(3):
+            out |= padded[dy : dy + h, dx : dx + w]
+    return out
+
+
 def ransac_ground_plane(
     points: np.ndarray,
     rng: np.random.Generator,
@@ -58,16 +97,19 @@ def ransac_ground_plane(
 ):
     """Fit the ground plane to camera-frame ``points`` (N, 3) by RANSAC; returns (n, d).
 
+    ``points`` is an array, or anything with ``len`` and index-array lookup giving rows.
+
     Candidate planes through three random points are kept only if their normal is
     within ``max_tilt_deg`` of ``up_hint`` (the camera's up, -y in OpenCV axes, for a
     robot camera looking roughly level) and the camera is above them. The plane with
     most inliers (|height| < ``threshold``) among ``n_sample`` random points is refined
     by least squares on its inliers. ValueError if no plausible plane is found.
     """
-    pts = np.asarray(points, float)
-    if len(pts) < 3:
-        raise ValueError(f"ransac_ground_plane: need at least 3 points, got {len(pts)}")
-    sub = pts[rng.choice(len(pts), min(n_sample, len(pts)), replace=False)]
+    n_pts = len(points)
+    if n_pts < 3:
+        raise ValueError(f"ransac_ground_plane: need at least 3 points, got {n_pts}")
+    # only the sampled points are converted (a frame has ~2e5 points, RANSAC needs 4e3)
+    sub = np.asarray(points[rng.choice(n_pts, min(n_sample, n_pts), replace=False)], float)
     up = np.asarray(up_hint, float) / np.linalg.norm(up_hint)
     cos_tilt = np.cos(np.deg2rad(max_tilt_deg))
     tri = sub[rng.integers(0, len(sub), (iterations, 3))]
@@ -80,8 +122,10 @@ def ransac_ground_plane(
     ok &= (normals @ up > cos_tilt) & (d > 0)  # plausible tilt, camera above the plane
     if not ok.any():
         raise ValueError("ransac_ground_plane: no plausible ground plane among the samples")
-    heights = sub @ normals[ok].T + d[ok]
-    counts = (np.abs(heights) < threshold).sum(0)
+    heights = sub @ normals[ok].T
+    heights += d[ok]  # in place: one (n_sample, iterations) buffer for the whole test
+    np.abs(heights, out=heights)
+    counts = (heights < threshold).sum(0)
     best = np.flatnonzero(ok)[int(np.argmax(counts))]
     inl = sub[np.abs(sub @ normals[best] + d[best]) < threshold]
     centroid = inl.mean(0)
@@ -95,10 +139,11 @@ def label_points(
 ) -> np.ndarray:
     """Point labels (same shape): GROUND below ``ground_tol``, STRUCTURE above
     ``fixed_height``, OBJECT in between, 0 where there is no return."""
-    lab = np.where(
-        heights < ground_tol, GROUND, np.where(heights > fixed_height, STRUCTURE, OBJECT)
-    )
-    return np.where(valid, lab, 0).astype(np.uint8)
+    lab = np.full(np.shape(heights), OBJECT, np.uint8)
+    lab[heights > fixed_height] = STRUCTURE
+    lab[heights < ground_tol] = GROUND  # ground wins where the two bounds overlap
+    lab[~np.asarray(valid, bool)] = 0
+    return lab
 
 
 @dataclass
@@ -120,6 +165,18 @@ class RegionProposer:
     fixed_height: float = 2.3
     max_range: float = 12.0
     seed: int = 0
+    # per-column and per-row ray coordinates (u, v) of the camera, computed once
+    _uv: tuple | None = field(default=None, init=False, repr=False, compare=False)
+
+    def _pixel_rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(u (W,), v (H,))``: the ray through pixel (row, col) is (u[col], v[row], 1)."""
+        if self._uv is None:
+            cam = self.camera
+            self._uv = (
+                (np.arange(cam.width) - cam.cx) / cam.fx,
+                (np.arange(cam.height) - cam.cy) / cam.fy,
+            )
+        return self._uv
 
     def propose(self, depth: np.ndarray, plane=None, *, return_labels: bool = False):
         """Region proposals of one depth frame (H, W) in metres; see the module docstring.
@@ -131,20 +188,24 @@ class RegionProposer:
         if depth.shape != (cam.height, cam.width):
             raise ValueError(f"depth shape {depth.shape} != camera {(cam.height, cam.width)}")
         valid = (depth > 0) & (depth < self.max_range)
-        pts = cam.rays * depth[..., None]
+        # every per-pixel quantity is depth times a ray's dot product: no (H, W, 3) cloud
+        u, v = self._pixel_rays()
         if plane is None:
             rng = np.random.default_rng(self.seed)
-            plane = ransac_ground_plane(pts[valid], rng)
+            plane = ransac_ground_plane(_ValidPoints(u, v, depth, valid), rng)
         n, d = plane
-        heights = pts @ n + d
+        n = np.asarray(n, float)
+        heights = _ray_dot(u, v, n)
+        heights *= depth  # in place: the same products as depth * ray_dot, one buffer
+        heights += d
         labels = label_points(
             heights, valid, ground_tol=self.ground_tol, fixed_height=self.fixed_height
         )
-        clusters = self._clusters(pts, labels, n)
+        clusters = self._clusters(u, v, depth, labels, n)
         props = self._boxes(clusters, depth, heights)
         return (props, labels, clusters) if return_labels else props
 
-    def _clusters(self, pts: np.ndarray, labels: np.ndarray, n: np.ndarray) -> np.ndarray:
+    def _clusters(self, u, v, depth, labels: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Cluster id per pixel (0 = none) from the ground histogram of object points."""
         # two in-plane axes: the camera's viewing direction and the right, both flattened
         e1 = np.array([0.0, 0.0, 1.0]) - n[2] * n
@@ -153,28 +214,33 @@ class RegionProposer:
         r = self.max_range
         n1, n2 = int(np.ceil(r / self.cell)), int(np.ceil(2 * r / self.cell))
 
-        def cells(mask):
-            p = pts[mask]
-            i = np.floor((p @ e1) / self.cell).astype(np.int64)
-            j = np.floor((p @ e2 + r) / self.cell).astype(np.int64)
-            inside = (i >= 0) & (i < n1) & (j >= 0) & (j < n2)
-            return np.where(inside, i * n2 + j, -1)
-
-        obj = labels == OBJECT
-        obj_cells = cells(obj)
+        # ground-plane cell of every object or structure point, in one pass over them; the
+        # ray dot products are gathered per row and column (the same sums as _ray_dot)
+        sel = np.flatnonzero(labels.ravel() >= OBJECT)
+        rows, cols = np.divmod(sel, labels.shape[1])
+        d = depth.ravel()[sel].astype(float)
+        a1 = (u * e1[0])[cols] + (v * e1[1] + e1[2])[rows]
+        a2 = (u * e2[0])[cols] + (v * e2[1] + e2[2])[rows]
+        i = np.floor(d * a1 / self.cell).astype(np.int64)
+        j = np.floor((d * a2 + r) / self.cell).astype(np.int64)
+        inside = (i >= 0) & (i < n1) & (j >= 0) & (j < n2)
+        cell = np.where(inside, i * n2 + j, -1)
+        is_obj = labels.ravel()[sel] == OBJECT
+        obj_cells, s_cells = cell[is_obj], cell[~is_obj]
         hist = np.bincount(obj_cells[obj_cells >= 0], minlength=n1 * n2)
-        struct = labels == STRUCTURE
-        fixed = np.zeros(n1 * n2, bool)
-        s_cells = cells(struct)
-        fixed[s_cells[s_cells >= 0]] = True
+        struct = np.zeros(n1 * n2, bool)
+        struct[s_cells[s_cells >= 0]] = True
+        fixed = np.zeros((n1 + 2, n2 + 2), bool)
+        fixed[1:-1, 1:-1] = struct.reshape(n1, n2)
         # one cell of margin: a wall's lower points can fall into the cell beside its top
-        # points (perspective, depth noise), and must not survive as an "object"
-        fixed = ndimage.binary_dilation(fixed.reshape(n1, n2), np.ones((3, 3), bool)).ravel()
+        # points (perspective, depth noise), and must not survive as an "object"; a 3x3
+        # binary dilation, written as the OR of the nine shifted grids
+        fixed = _dilate3(fixed).ravel()
         occupied = (hist >= self.min_cell_points) & ~fixed
         comp, _ = ndimage.label(occupied.reshape(n1, n2), structure=np.ones((3, 3)))
         comp = comp.ravel()
         out = np.zeros(labels.shape, np.int32)
-        out[obj] = np.where(obj_cells >= 0, comp[np.maximum(obj_cells, 0)], 0)
+        out.ravel()[sel[is_obj]] = np.where(obj_cells >= 0, comp[np.maximum(obj_cells, 0)], 0)
         return out
 
     def _boxes(self, clusters: np.ndarray, depth: np.ndarray, heights: np.ndarray):
