@@ -64,6 +64,70 @@ def build_frame(n_pedestrians: int, seed: int = 0, n_frames: int = 20):
     return np.moveaxis(cap.keypoints, 1, 0), cap.person_ids, cap
 
 
+class StreamingActions:
+    """Action decisions over a stream of frames, ST-GCN run every ``every`` frames.
+
+    The pipeline would otherwise re-run ST-GCN over the whole window for every pedestrian
+    at every frame. Here each pedestrian's decision is refreshed once every ``every``
+    frames and held in between; the refreshes are staggered by track id (pedestrian
+    ``i`` is refreshed when ``(frame + i) % every == 0``, and on its first frame), so a
+    frame runs ST-GCN on about ``P / every`` pedestrians, all in one batched call.
+    ``every=1`` is the plain per-frame classifier. Call :meth:`step` once per frame.
+    """
+
+    def __init__(self, models: PipelineModels, every: int = 1):
+        if every < 1:
+            raise ValueError(f"every must be >= 1, got {every}")
+        self.models, self.every = models, int(every)
+        self.frame = 0
+        self.held: dict[int, np.ndarray] = {}
+        self.classified = 0  # ST-GCN samples run so far
+
+    def step(self, kp: np.ndarray, ids) -> np.ndarray:
+        """Class scores (P, classes) for the window ``kp`` (P, T, 18, 3) of pedestrians ``ids``."""
+        ids = [int(i) for i in ids]
+        todo = [
+            p for p, i in enumerate(ids) if i not in self.held or (self.frame + i) % self.every == 0
+        ]
+        if todo:
+            m = self.models
+            probs = predict_proba(m.action_model, person_samples(kp[todo]), device=m.device)
+            for p, pr in zip(todo, probs, strict=True):
+                self.held[ids[p]] = pr
+            self.classified += len(todo)
+        self.frame += 1
+        seen = set(ids)
+        self.held = {i: v for i, v in self.held.items() if i in seen}  # gone: forgotten
+        return np.stack([self.held[i] for i in ids])
+
+
+def stream_accuracy(model, clips, actions, window: int, every: int, device: str = "cpu") -> dict:
+    """Accuracy of per-frame decisions over multi-person clips, ST-GCN every ``every`` frames.
+
+    Each clip (T, P, 18, 3) is played frame by frame from frame ``window - 1`` on; at each
+    frame every labelled pedestrian gets the decision of a :class:`StreamingActions` over
+    the last ``window`` frames. Returns ``{"accuracy", "decisions", "classified"}``
+    (``classified``: ST-GCN samples run, against ``decisions`` for ``every=1``).
+    """
+    hits = n = classified = 0
+    for c in clips:
+        tracks = np.moveaxis(np.asarray(c.keypoints, float), 1, 0)  # (P, T, 18, 3)
+        keep = [p for p, a in enumerate(c.actions) if a is not None]
+        if not keep or tracks.shape[1] < window:
+            continue
+        truth = np.array([actions.index(c.actions[p]) for p in keep])
+        stream = StreamingActions(PipelineModels(model, tuple(actions), device=device), every)
+        ids = [int(c.person_ids[p]) for p in keep]
+        for t in range(window, tracks.shape[1] + 1):
+            probs = stream.step(tracks[keep, t - window : t], ids)
+            hits += int((probs.argmax(1) == truth).sum())
+            n += len(keep)
+        classified += stream.classified
+    if n == 0:
+        raise ValueError(f"no clip with a labelled pedestrian and at least {window} frames")
+    return {"accuracy": hits / n, "decisions": n, "classified": classified}
+
+
 def _head_record(pose: dict | None) -> dict | None:
     if pose is None:
         return None
@@ -77,7 +141,12 @@ def _head_record(pose: dict | None) -> dict | None:
 
 
 def run_pipeline(
-    frame_keypoints, models: PipelineModels, batched: bool = True, ids=None, holistic: bool = False
+    frame_keypoints,
+    models: PipelineModels,
+    batched: bool = True,
+    ids=None,
+    holistic: bool = False,
+    stream: StreamingActions | None = None,
 ) -> list[dict]:
     """Keypoint tracks (P, T, 18, 3) -> one record per pedestrian (Figure 5.9).
 
@@ -86,7 +155,9 @@ def run_pipeline(
     the thesis's use, which gives every pedestrian the scene's label. Head direction: PnP
     on the last frame (None where the face is not seen, see :mod:`.headpose`).
     Distances: image-plane and metric estimates to every other pedestrian (last frame).
-    Zero pedestrians give [], one gives a record with no distances.
+    Zero pedestrians give [], one gives a record with no distances. ``stream`` (a
+    :class:`StreamingActions` kept across frames) replaces the per-frame classification:
+    decisions refreshed every ``stream.every`` frames, batched, held in between.
     """
     kp = np.asarray(frame_keypoints, float)
     if kp.ndim != 4 or kp.shape[2:] != (18, 3):
@@ -98,7 +169,9 @@ def run_pipeline(
     if P == 0:
         return []
     model, dev = models.action_model, models.device
-    if holistic:
+    if stream is not None:
+        probs = stream.step(kp, ids)
+    elif holistic:
         probs = np.repeat(predict_proba(model, scene_sample(kp), device=dev), P, axis=0)
     elif batched:
         probs = predict_proba(model, person_samples(kp), device=dev)
