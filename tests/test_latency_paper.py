@@ -79,3 +79,17 @@ def test_results_table_rows_have_the_contract_columns():
     assert by["person/donet: onnxruntime speed-up over eager fp32"]["ours"] == "failed"
     assert by["donet: fast path, Hz at batch 20"]["ours"] == 50.0
     assert "warehouse: not measured" in by
+
+
+def test_streaming_claim_needs_ratio_and_accuracy():
+    fps = {"1": {"streaming": 20.0, "batched": 20.0}, "9": {"streaming": 19.0, "batched": 5.0}}
+    check = {"change_points": -0.5, "accuracy_every_frame": 0.8, "accuracy_streaming": 0.795,
+             "decisions": 200, "stgcn_share": 0.2}  # fmt: skip
+    ok = lp.streaming_claim(fps, check, "1", "9", testable=True)
+    assert ok["reproduced"] and ok["margin"] == pytest.approx(0.05)  # 0.95 - 0.9
+    worse = lp.streaming_claim(fps, {**check, "change_points": -2.0}, "1", "9", testable=True)
+    assert worse["reproduced"] is False and worse["margin"] == pytest.approx(-1.0)
+    slow = {**fps, "9": {"streaming": 10.0, "batched": 5.0}}
+    assert lp.streaming_claim(slow, check, "1", "9", testable=True)["reproduced"] is False
+    tiny = lp.streaming_claim(fps, {"missing": "no clip"}, "1", "9", testable=True)
+    assert tiny["reproduced"] is None and "no clip" in tiny["evidence"]

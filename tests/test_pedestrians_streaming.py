@@ -56,3 +56,25 @@ def test_stream_accuracy_counts_decisions_and_work(models):
     assert 0.0 <= held["accuracy"] <= 1.0
     with pytest.raises(ValueError, match="at least"):
         stream_accuracy(models.action_model, [clip], ACTIONS, window=T + 1, every=1)
+
+
+def test_budget_refreshes_the_oldest_decisions_round_robin(models):
+    fk, _, _ = build_frame(5, seed=5)
+    ids = [3, 8, 1, 6, 2]
+    stream = StreamingActions(models, budget=2)
+    stream.step(fk, ids)
+    assert stream.classified == 5  # all new
+    refreshed = []
+    for _ in range(5):
+        before = dict(stream.age)
+        stream.step(fk, ids)
+        refreshed.append(sorted(i for i in ids if stream.age[i] == 0))
+        assert stream.classified - sum(len(r) for r in refreshed) == 5
+        # the refreshed ones were the oldest
+        assert min(before[i] for i in refreshed[-1]) >= max(
+            before[i] for i in ids if i not in refreshed[-1]
+        )
+    assert all(len(r) == 2 for r in refreshed)
+    assert max(stream.age.values()) <= 3  # ceil(5 / 2)
+    with pytest.raises(ValueError, match="budget"):
+        StreamingActions(models, budget=0)

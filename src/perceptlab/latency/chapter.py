@@ -33,6 +33,7 @@ __all__ = [
     "person_multi_vs_single",
     "proposals",
     "stage_shares",
+    "stream_check",
     "table_i_ranks",
     "warehouse_multi_vs_single",
 ]
@@ -176,6 +177,7 @@ def pedestrian_setup(run, S, profile: str, seed: int, checkpoints: Path) -> dict
     return {
         "stgcn": fit.model.eval(),
         "test": test,
+        "scenes": scenes,
         # the pipeline's ST-GCN (full stack on full); its speed does not depend on its weights
         "models": build_models(tiny=profile == "tiny", seed=seed),
         "frames": {n: build_frame(n, seed=seed + n)[0] for n in S.people_counts},
@@ -183,8 +185,11 @@ def pedestrian_setup(run, S, profile: str, seed: int, checkpoints: Path) -> dict
 
 
 def pedestrian_fps(S, ped) -> dict[str, dict]:
-    """``{people: {one_by_one, batched, one_by_one_ms, batched_ms}}`` frames per second."""
+    """``{people: {one_by_one, batched, streaming, ..._ms}}`` frames per second; streaming
+    runs ST-GCN on ``stream_budget`` pedestrians per frame
+    (:class:`perceptlab.pedestrians.pipeline.StreamingActions`)."""
     from perceptlab.pedestrians import run_pipeline
+    from perceptlab.pedestrians.pipeline import StreamingActions
 
     out: dict[str, dict] = {}
     for mode, batched in (("one_by_one", False), ("batched", True)):
@@ -198,7 +203,44 @@ def pedestrian_fps(S, ped) -> dict[str, dict]:
         for n, v in sweep.items():
             out.setdefault(n, {})[mode] = v["fps"]
             out[n][f"{mode}_ms"] = v["median_ms"]
+    # streaming: ST-GCN on ``stream_budget`` pedestrians per frame (the oldest decisions),
+    # the others held; the warm-up call is the first frame, where everyone is new
+    streams = {n: StreamingActions(ped["models"], budget=S.stream_budget) for n in S.people_counts}
+    sweep = suite.fps_sweep(
+        lambda n: lambda: run_pipeline(ped["frames"][n], ped["models"], stream=streams[n]),
+        S.people_counts,
+        threads=S.ratio_threads,
+        warmup=max(S.warmup, 1),
+        repeats=S.repeats,
+    )
+    for n, v in sweep.items():
+        out[n]["streaming"] = v["fps"]
+        out[n]["streaming_ms"] = v["median_ms"]
     return out
+
+
+def stream_check(S, ped, seed: int) -> dict:
+    """Accuracy of the small trained ST-GCN with fresh decisions at every frame against
+    streaming ones (``stream_budget`` refreshes per frame), on ``stream_clips`` twin clips
+    of five pedestrians, twice its training window long (so decisions age), windows of the
+    training length; and the share of ST-GCN samples streaming needed."""
+    from perceptlab.pedestrians import ACTIONS
+    from perceptlab.pedestrians.pipeline import stream_accuracy, stream_clips
+
+    window = int(ped["test"][0].shape[2])  # (N, C, T, V, M): the clips' length
+    clips = stream_clips(S.stream_clips, 5, 2 * window, seed=seed + 1000)
+    with timing.limit_threads(S.ratio_threads):
+        full = stream_accuracy(ped["stgcn"], clips, ACTIONS, window)
+        held = stream_accuracy(ped["stgcn"], clips, ACTIONS, window, budget=S.stream_budget)
+    return {
+        "budget": S.stream_budget,
+        "window": window,
+        "accuracy_every_frame": full["accuracy"],
+        "accuracy_streaming": held["accuracy"],
+        "change_points": 100 * (held["accuracy"] - full["accuracy"]),
+        "decisions": full["decisions"],
+        "stgcn_share": held["classified"] / full["classified"],
+    }
 
 
 def stage_shares(S, ped) -> dict:

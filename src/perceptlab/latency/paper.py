@@ -100,6 +100,34 @@ def fps_falls_claim(fps_lo: float, fps_hi: float, lo: int, hi: int) -> dict:
     }
 
 
+STREAM_RATIO = 0.9  # target FPS(9 pedestrians) / FPS(1); the thesis reached 0.78
+STREAM_ACCURACY_POINTS = 1.0  # streaming may cost at most 1 accuracy point
+
+
+def streaming_claim(fps: dict, check: dict, lo: str, hi: str, testable: bool) -> dict:
+    """Streaming ST-GCN: FPS(hi) / FPS(lo) >= 0.9 (beating the thesis's 45 -> 35, 0.78)
+    with the action accuracy within 1 point of per-frame classification. ``fps`` is the
+    pedestrians_fps entry (with ``streaming``), ``check`` :func:`~perceptlab.latency.
+    chapter.stream_check`'s result. Margin: the smaller of the ratio's and the accuracy's
+    room (ratio - 0.9; 1 - |change in points|, in points)."""
+    claim = (f"Streaming ST-GCN keeps FPS({hi}) / FPS({lo}) >= {STREAM_RATIO} with accuracy "
+             f"within {STREAM_ACCURACY_POINTS:g} point (thesis: 0.78)")  # fmt: skip
+    ratio = fps[hi]["streaming"] / fps[lo]["streaming"]
+    batched = fps[hi]["batched"] / fps[lo]["batched"]
+    evidence = f"FPS ratio streaming {ratio:.2f}, batched every frame {batched:.2f}"
+    if "missing" in check or not testable:
+        why = check.get("missing", "profile tiny: reduced ST-GCN and data")
+        return {"claim": claim, "reproduced": None, "margin": ratio - STREAM_RATIO,
+                "evidence": f"{evidence}; accuracy not checked ({why})"}  # fmt: skip
+    change = check["change_points"]
+    margin = min(ratio - STREAM_RATIO, STREAM_ACCURACY_POINTS - abs(change))
+    evidence += (f"; accuracy {100 * check['accuracy_every_frame']:.1f} % per frame, "
+                 f"{100 * check['accuracy_streaming']:.1f} % streaming ({change:+.1f} points, "
+                 f"{check['decisions']} decisions, {100 * check['stgcn_share']:.0f} % of the "
+                 "ST-GCN samples)")  # fmt: skip
+    return {"claim": claim, "reproduced": margin >= 0, "margin": margin, "evidence": evidence}
+
+
 def proposals_claim(ms: float) -> dict:
     """Paper 000 III: the region proposals take 4 ms per frame on one core. A C++ figure
     on other hardware: only the order of magnitude compares, so never decided here."""
@@ -211,15 +239,23 @@ def results_table(m: dict, *, batch: int, all_threads: int, ratio_threads: int) 
     fps = m.get("pedestrians_fps") or {}
     if fps and "missing" not in fps:
         lo, hi = min(fps, key=int), max(fps, key=int)
-        for mode in ("one_by_one", "batched"):
+        for mode in ("one_by_one", "batched", "streaming"):
+            if mode not in fps[lo]:
+                continue
+            how = (
+                " (ST-GCN on a fixed budget of pedestrians per frame)"
+                if mode == "streaming"
+                else ""
+            )
             table.append(
                 {
                     "quantity": f"end-to-end FPS, {lo} -> {hi} pedestrians "
                     f"({mode.replace('_', ' ')})",
-                    "paper": "45 -> 35",
-                    "ours": f"{fps[lo][mode]:.1f} -> {fps[hi][mode]:.1f}",
+                    "paper": "45 -> 35 (ratio 0.78)",
+                    "ours": f"{fps[lo][mode]:.1f} -> {fps[hi][mode]:.1f} "
+                    f"(ratio {fps[hi][mode] / fps[lo][mode]:.2f})",
                     "note": "paper: GPU with OpenPose; ours: CPU, keypoints from the "
-                    "twin (no pose net)",
+                    "twin (no pose net)" + how,
                 }
             )
     st = (m.get("stage_shares") or {}).get("stages", {}).get("ST-GCN (action)")

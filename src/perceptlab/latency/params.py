@@ -52,4 +52,8 @@ DECLARED = Params(
           help="pedestrians per frame (paper 002, Figs. 5.2 and 5.8)"),
     Param("stage_repeats", {"tiny": 2, "full": 10}, kind="int", lo=1, hi=1000,
           help="cProfile runs of the largest pedestrian frame"),
+    Param("stream_budget", 1, kind="int", lo=1, hi=100,
+          help="streaming ST-GCN: pedestrians re-classified per frame (oldest first)"),
+    Param("stream_clips", {"tiny": 2, "full": 10}, kind="int", lo=1, hi=1000,
+          help="five-pedestrian twin clips (twice the training window) of the streaming check"),
 )  # fmt: skip

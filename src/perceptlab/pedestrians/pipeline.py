@@ -65,44 +65,91 @@ def build_frame(n_pedestrians: int, seed: int = 0, n_frames: int = 20):
 
 
 class StreamingActions:
-    """Action decisions over a stream of frames, ST-GCN run every ``every`` frames.
+    """Action decisions over a stream of frames, ST-GCN run on a few pedestrians per frame.
 
     The pipeline would otherwise re-run ST-GCN over the whole window for every pedestrian
-    at every frame. Here each pedestrian's decision is refreshed once every ``every``
-    frames and held in between; the refreshes are staggered by track id (pedestrian
-    ``i`` is refreshed when ``(frame + i) % every == 0``, and on its first frame), so a
-    frame runs ST-GCN on about ``P / every`` pedestrians, all in one batched call.
-    ``every=1`` is the plain per-frame classifier. Call :meth:`step` once per frame.
+    at every frame. Here each pedestrian's decision is held between refreshes, and the
+    refreshes of a frame run in one batched call. Two schedules:
+
+    - ``every=k``: pedestrian ``i`` is refreshed when ``(frame + i) % k == 0`` (staggered
+      by track id), so a frame runs ST-GCN on about ``P / k`` pedestrians;
+    - ``budget=b``: the ``b`` pedestrians whose decisions are oldest are refreshed each
+      frame (round robin), so a frame runs ST-GCN on ``b`` pedestrians whatever P is and
+      each decision is at most ``ceil(P / b)`` frames old.
+
+    A pedestrian seen for the first time is always classified at once. ``every=1`` (the
+    default, no budget) is the plain per-frame classifier. Call :meth:`step` per frame.
     """
 
-    def __init__(self, models: PipelineModels, every: int = 1):
+    def __init__(self, models: PipelineModels, every: int = 1, budget: int | None = None):
         if every < 1:
             raise ValueError(f"every must be >= 1, got {every}")
-        self.models, self.every = models, int(every)
+        if budget is not None and budget < 1:
+            raise ValueError(f"budget must be >= 1 or None, got {budget}")
+        self.models, self.every, self.budget = models, int(every), budget
         self.frame = 0
         self.held: dict[int, np.ndarray] = {}
+        self.age: dict[int, int] = {}  # frames since the last refresh
         self.classified = 0  # ST-GCN samples run so far
+
+    def _due(self, ids: list[int]) -> list[int]:
+        new = [p for p, i in enumerate(ids) if i not in self.held]
+        if self.budget is None:
+            old = [p for p, i in enumerate(ids) if i in self.held]
+            return new + [p for p in old if (self.frame + ids[p]) % self.every == 0]
+        rest = sorted(
+            (p for p, i in enumerate(ids) if i in self.held),
+            key=lambda p: (-self.age[ids[p]], ids[p]),
+        )
+        return new + rest[: max(0, self.budget - len(new))]
 
     def step(self, kp: np.ndarray, ids) -> np.ndarray:
         """Class scores (P, classes) for the window ``kp`` (P, T, 18, 3) of pedestrians ``ids``."""
         ids = [int(i) for i in ids]
-        todo = [
-            p for p, i in enumerate(ids) if i not in self.held or (self.frame + i) % self.every == 0
-        ]
+        todo = sorted(self._due(ids))
+        for i in ids:
+            self.age[i] = self.age.get(i, 0) + 1
         if todo:
             m = self.models
             probs = predict_proba(m.action_model, person_samples(kp[todo]), device=m.device)
             for p, pr in zip(todo, probs, strict=True):
-                self.held[ids[p]] = pr
+                self.held[ids[p]], self.age[ids[p]] = pr, 0
             self.classified += len(todo)
         self.frame += 1
-        seen = set(ids)
-        self.held = {i: v for i, v in self.held.items() if i in seen}  # gone: forgotten
+        seen = set(ids)  # a pedestrian no longer in view is forgotten
+        self.held = {i: v for i, v in self.held.items() if i in seen}
+        self.age = {i: v for i, v in self.age.items() if i in seen}
         return np.stack([self.held[i] for i in ids])
 
 
-def stream_accuracy(model, clips, actions, window: int, every: int, device: str = "cpu") -> dict:
-    """Accuracy of per-frame decisions over multi-person clips, ST-GCN every ``every`` frames.
+def stream_clips(n_clips: int, n_people: int, n_frames: int, seed: int = 0) -> list:
+    """Multi-person twin clips (each :class:`~perceptlab.pedestrians.clips.Clip`, split
+    "stream") longer than one classifier window, so decisions can be followed over time:
+    ``n_people`` pedestrians doing random actions for ``n_frames`` frames, as in
+    :func:`build_frame`."""
+    from perceptlab.pedestrians.clips import Clip
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for c in range(n_clips):
+        acts = [str(a) for a in rng.choice(ACTIONS, size=n_people)]
+        cap = simulate(acts, rng, n_frames, spread=2.5, distance=(5.0, 10.0))
+        out.append(Clip(f"s{c:03d}", "stream", cap.keypoints, list(cap.person_ids), acts,
+                        tuple(IMAGE_SIZE)))  # fmt: skip
+    return out
+
+
+def stream_accuracy(
+    model,
+    clips,
+    actions,
+    window: int,
+    every: int = 1,
+    budget: int | None = None,
+    device: str = "cpu",
+) -> dict:
+    """Accuracy of per-frame decisions over multi-person clips under a streaming schedule
+    (``every`` / ``budget`` as in :class:`StreamingActions`).
 
     Each clip (T, P, 18, 3) is played frame by frame from frame ``window - 1`` on; at each
     frame every labelled pedestrian gets the decision of a :class:`StreamingActions` over
@@ -116,7 +163,8 @@ def stream_accuracy(model, clips, actions, window: int, every: int, device: str 
         if not keep or tracks.shape[1] < window:
             continue
         truth = np.array([actions.index(c.actions[p]) for p in keep])
-        stream = StreamingActions(PipelineModels(model, tuple(actions), device=device), every)
+        models = PipelineModels(model, tuple(actions), device=device)
+        stream = StreamingActions(models, every, budget)
         ids = [int(c.person_ids[p]) for p in keep]
         for t in range(window, tracks.shape[1] + 1):
             probs = stream.step(tracks[keep, t - window : t], ids)
