@@ -24,7 +24,8 @@ import torch
 
 from perceptlab.io import atomic_path
 from perceptlab.person.models import INPUT_SIZES, TASKS, PersonNet, build_person_net
-from perceptlab.train import _load, _load_model_state
+from perceptlab.train.checkpoint import load as _load
+from perceptlab.train.checkpoint import load_model_state as _load_model_state
 
 FORMAT = "perceptlab.person_net/1"
 _BUILD_KEYS = ("backbone", "tasks", "dropout")
