@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import torch
 from scipy.stats import rankdata
 from tqdm.auto import tqdm
 
@@ -76,6 +77,7 @@ def single_task_baselines(
     *,
     size_for,
     epochs_for,
+    steps_for=lambda b: None,
     grid_for=lambda b: None,
     ckpt_for=lambda b: None,
     device="cpu",
@@ -91,7 +93,14 @@ def single_task_baselines(
     kept, searched = {}, {}
     runs = [(b, t) for b in backbones for t in TASKS]
     for b, t in tqdm(runs, desc="single-task baselines"):
-        cfg = replace(base, backbone=b, tasks=(t,), input_size=size_for(b), epochs=epochs_for(b))
+        cfg = replace(
+            base,
+            backbone=b,
+            tasks=(t,),
+            input_size=size_for(b),
+            epochs=epochs_for(b),
+            steps_per_epoch=steps_for(b) or base.steps_per_epoch,
+        )
         g = run_grid(cfg, cache, grid_for(b), ckpt_for(b), device)
         key = TASK_METRIC[t][0]
         table.setdefault(b, {})[key] = g.test[key]
@@ -198,7 +207,7 @@ def weighting_comparison(
             out[name] = {"diverged": True, "error": str(exc)}
             weights[name] = []
             continue
-        out[name] = {**m, "diverged": False}
+        out[name] = {**m, "diverged": False, "budget": res.budget}
         weights[name] = [
             [h.get(f"weight_{i}", float("nan")) for i in range(len(TASKS))] for h in res.history
         ]
@@ -218,3 +227,166 @@ def best_epoch_rule(result: TrainResult, test_data, device="cpu") -> dict:
             **task_metrics(predict(m, test_data, device), test_data, result.threshold),
         }
     return out
+
+
+# --------------------------------------------------------------------------- notebook helpers
+
+
+def seed_runs(cfg: TrainConfig, cache: SplitCache, seeds, ckpt=None, device="cpu") -> dict:
+    """``cfg`` trained once per seed: {seed: test metrics + "budget"} (the seed spread)."""
+    out = {}
+    for s in tqdm(list(seeds), desc="seeds"):
+        res, m = run_one(replace(cfg, seed=int(s)), cache, ckpt, device)
+        out[int(s)] = {**m, "budget": res.budget}
+    return out
+
+
+def budgets(tree, path: str = "") -> list[dict]:
+    """Every run's budget found in a nested result dict (any dict with a "budget" key):
+    rows of run, steps, samples, seconds, samples_per_s, precision."""
+    rows = []
+    if isinstance(tree, dict):
+        b = tree.get("budget")
+        if isinstance(b, dict) and "steps" in b:
+            fast = b.get("fast") or {}
+            rows.append(
+                {
+                    "run": path,
+                    "steps": b["steps"],
+                    "samples": b["samples"],
+                    "seconds": b["seconds"],
+                    "samples_per_s": b["samples_per_s"],
+                    "precision": fast.get("precision"),
+                }
+            )
+        for k, v in tree.items():
+            if k != "budget":
+                rows += budgets(v, f"{path}/{k}" if path else str(k))
+    return rows
+
+
+@torch.no_grad()
+def forward_ms(model, x, repeats: int = 5) -> float:
+    """Median forward time per patch (ms) of ``model`` on the batch ``x``, in eval mode."""
+    import time
+
+    model.eval()
+    model(x)  # warm-up (oneDNN primitive creation)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        model(x)
+        times.append(time.perf_counter() - t0)
+    return 1000 * float(np.median(times)) / len(x)
+
+
+def table_i_rows(single: dict, searched: dict, paper_table: dict, sgd: set) -> list[dict]:
+    """Table I as rows: ours (paper) per task, the per-task ranks, the point chosen."""
+    from perceptlab.person.paper import KEYS, ranks
+
+    rk = {k: ranks(single, k) for k in KEYS}
+    rows = []
+    for b, m in single.items():
+        row = {"backbone": b}
+        for i, (t, k) in enumerate(zip(TASKS[::-1], KEYS)):
+            row[k] = f"{m[k]:.3g} ({paper_table[b][i]})" if b in paper_table else m[k]
+            pts = searched[b][t]["points"]
+            chosen = searched[b][t]["chosen"]
+            row[f"{t} steps"] = pts[chosen].get("budget", {}).get("steps")
+        row["ranks O-P-I"] = "-".join(str(rk[k][b]) for k in KEYS)
+        row["paper optimizer O/P/I"] = "/".join(
+            "SGD" if (b, t) in sgd else "Adam" for t in TASKS[::-1]
+        )
+        rows.append(row)
+    return rows
+
+
+def data_summary(records: dict) -> tuple[dict, dict, dict]:
+    """(labelled patches per task and split, identities per data set and split, mean
+    patch distance in m of persons and non-persons) of ``{split: [PatchRecord]}``."""
+    from perceptlab.person.batches import task_counts
+
+    identities = {
+        f"{t} identities": {
+            s: len({r.person_id for r in rs if r.dataset == t}) for s, rs in records.items()
+        }
+        for t in ("orientation", "multitask")
+    }
+    dist: dict[str, list[float]] = {"persons": [], "non-persons": []}
+    for rs in records.values():
+        for r in rs:
+            valid = r.mask & (r.depth_mm > 0)
+            if valid.any():
+                key = "persons" if r.is_person else "non-persons"
+                dist[key].append(float(np.mean(r.depth_mm[valid])) / 1000)
+    return task_counts(records), identities, dist
+
+
+def network_rows(specs, size_for) -> list[dict]:
+    """The backbones table: paper input, ours, parameters with three heads."""
+    from perceptlab.person.models import build_person_net
+
+    return [
+        {
+            "backbone": s.paper_name,
+            "paper input": "x".join(map(str, s.input_size)),
+            "here": "x".join(map(str, size_for(s.name))),
+            "parameters (3 heads)": f"{n_parameters(build_person_net(s.name)) / 1e6:.2f} M",
+        }
+        for s in specs
+    ]
+
+
+def n_parameters(model) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+def proposal_run(frames) -> tuple[dict | None, object]:
+    """Region proposals of the twin's full frames: (the evaluation with ``recall``, a
+    figure of the first frame), or (None, None) without frames."""
+    from perceptlab.person import plots
+    from perceptlab.person.formats import POSTURE_CLASSES
+    from perceptlab.person.twin import evaluate_proposals
+
+    if not frames:
+        return None, None
+    prop = evaluate_proposals(frames)
+    posture_of = {p["instance_id"]: POSTURE_CLASSES.index(p["posture"]) for p in frames[0].persons}
+    fig = plots.proposals_figure(
+        frames[0],
+        prop["proposals"][0],
+        prop["labels"][0],
+        [posture_of.get(int(m), -1) for m in prop["matched"][0]],
+    )
+    return prop, fig
+
+
+def detection_runs(nets: dict, frames, prop, size, device="cpu") -> tuple[dict, dict]:
+    """Section V-E: DET curves of each named net over the frames' proposals; returns
+    ({name: curve}, {name: miss rates at 0.1 and 1 FPPF})."""
+    from perceptlab.person.evaluation import detection_curve, score_proposals
+
+    curves, det = {}, {}
+    for name, net in nets.items():
+        s = score_proposals(net, frames, prop["proposals"], size, device)
+        curves[name] = detection_curve(s, prop["labels"], prop["n_persons"])
+        det[name] = {k: v for k, v in curves[name].items() if k.startswith("miss_rate_at")}
+    return curves, det
+
+
+def uncertainty_run(model, data, n_samples: int, seed: int = 0) -> tuple[dict, dict]:
+    """Dropout sampling on ``data``: ((spread, error) pairs per task, their summary)."""
+    from perceptlab.person.evaluation import dropout_sampling, spread_and_error, uncertainty_summary
+
+    mc = dropout_sampling(model.float(), data["x"], n_samples, seed=seed)
+    pairs = spread_and_error(mc, data)
+    return pairs, uncertainty_summary(pairs)
+
+
+def chosen_steps(searched: dict) -> dict[tuple[str, str], int]:
+    """(backbone, task) -> optimizer steps of the chosen point of each single-task search."""
+    return {
+        (b, t): s["points"][s["chosen"]]["budget"]["steps"]
+        for b, per_task in searched.items()
+        for t, s in per_task.items()
+    }

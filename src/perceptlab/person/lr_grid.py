@@ -156,6 +156,7 @@ def search_lr(
         points[key] = {
             "val": dict(runs[key].val),
             "test": split_metrics(runs[key], data["test"], device),
+            "budget": runs[key].budget,
         }
         if summary is not None:
             write_json(summary, points[key])

@@ -205,15 +205,16 @@ def deeper_better_claim(single: dict, depth: dict, chance_of: dict) -> dict:
     )
 
 
-def lambda_o_claim(dual: dict, single_mae_seeds, threshold: float = 0.8) -> dict:
+def lambda_o_claim(dual: dict, seed_maes, threshold: float = 0.8) -> dict:
     """Section V-C: 'lambda_O >= 0.8 is needed for orientation'. ``dual``: lambda_O (str
-    or float) -> metrics of the dual-task run; ``single_mae_seeds``: single-task MAEs over
-    seeds. Margin: best MAE with lambda_O < threshold minus best with lambda_O >=
-    threshold (degrees); reproduced if it exceeds the seed spread and the high-lambda runs
-    beat chance. Not testable without runs on both sides."""
+    or float) -> metrics of the dual-task run; ``seed_maes``: orientation MAEs of one
+    configuration over seeds (the noise of one run). Margin: best MAE with lambda_O <
+    threshold minus best with lambda_O >= threshold (degrees); reproduced if it exceeds
+    the seed spread and the high-lambda runs beat chance; not testable without runs on
+    both sides of the threshold."""
     lo_side = [v["orientation_mae_deg"] for q, v in dual.items() if float(q) < threshold]
     hi_side = [v["orientation_mae_deg"] for q, v in dual.items() if float(q) >= threshold]
-    sp = spread(single_mae_seeds)
+    sp = spread(seed_maes)
     claim = f"orientation needs lambda_O >= {threshold:g} in the dual-task loss"
     if not lo_side or not hi_side:
         return _verdict(claim, None, "not testable: the grid lacks a side of the threshold")
@@ -221,27 +222,30 @@ def lambda_o_claim(dual: dict, single_mae_seeds, threshold: float = 0.8) -> dict
     margin = best_lo - best_hi
     ev = (
         f"best MAE with lambda_O < {threshold:g}: {best_lo:.2f} deg, with >= {threshold:g}: "
-        f"{best_hi:.2f} deg; single-task seed spread {sp:.2f} deg"
+        f"{best_hi:.2f} deg; seed spread {sp:.2f} deg"
     )
     if not beats_chance("orientation_mae_deg", best_hi, CHANCE_ORIENTATION_MAE, 10.0):
         return _verdict(claim, None, "not testable: orientation at chance; " + ev, margin, sp)
     return _verdict(claim, bool(margin > sp), ev, margin, sp)
 
 
-def second_task_gain_claim(single_seeds, multi: float, key: str, claim: str, yardstick) -> dict:
+def second_task_gain_claim(
+    single: float, multi: float, seed_values, key: str, claim: str, yardstick: float
+) -> dict:
     """'<task> gains from the second task': the multi-task value against the single-task
-    values over seeds. Margin: improvement of ``multi`` over the seeds' mean; reproduced
-    if it exceeds the seeds' spread (max - min) and the runs beat ``yardstick``."""
-    vals = [v for v in single_seeds if v is not None and np.isfinite(v)]
-    if not vals or multi is None or not np.isfinite(multi):
+    one. ``seed_values``: the metric over >= 3 seeds of the cheaper configuration (its
+    spread, max - min, is the noise of one run). Margin: the improvement of ``multi`` over
+    ``single``; reproduced if it exceeds the spread and both beat ``yardstick``."""
+    vals = [v for v in seed_values if v is not None and np.isfinite(v)]
+    if single is None or multi is None or not (np.isfinite(single) and np.isfinite(multi)):
         return _verdict(claim, None, "not testable: missing runs")
-    mean, sp = float(np.mean(vals)), spread(vals)
-    margin = improvement(key, multi, mean)
+    sp = spread(vals)
+    margin = improvement(key, multi, single)
     ev = (
-        f"single-task {key} over {len(vals)} seed(s): {', '.join(f'{v:.4g}' for v in vals)} "
-        f"(mean {mean:.4g}, spread {sp:.3g}); multi-task {multi:.4g}; margin {margin:+.3g}"
+        f"single-task {key} {single:.4g}, multi-task {multi:.4g} (margin {margin:+.3g}); "
+        f"{len(vals)} seed(s): {', '.join(f'{v:.4g}' for v in vals)} (spread {sp:.3g})"
     )
-    if not (beats_chance(key, multi, yardstick) and beats_chance(key, mean, yardstick)):
+    if not (beats_chance(key, multi, yardstick) and beats_chance(key, single, yardstick)):
         return _verdict(claim, None, "not testable: at chance; " + ev, margin, sp)
     if len(vals) < 3:
         return _verdict(claim, None, "not testable: fewer than 3 seeds; " + ev, margin, sp)
@@ -333,3 +337,124 @@ def epoch_rule_claim(choices: dict) -> dict:
         f"test rank sums of the epoch choices: {rs}",
         margin,
     )
+
+
+def check_claims(
+    *,
+    backbone: str,
+    single: dict,
+    triple: dict,
+    dual: dict,
+    seeds: dict,
+    chance_of: dict,
+    sizes: dict,
+    cost: dict,
+    weighting: dict,
+    weight_curves: dict,
+    best_epoch: dict,
+    rhos: dict,
+    targets,
+) -> list[dict]:
+    """Every claim of notebook 04, from its results (see each claim function)."""
+    key_o, key_p = "orientation_mae_deg", "posture_bacc"
+    s = single[backbone]
+    best_dual_p = max(m[key_p] for m in dual.values()) if dual else None
+    uw = weight_curves.get("uncertainty") or []
+    return [
+        targets_claim(s, dict(zip(KEYS, targets))),
+        within_claim(s, triple, 0.1),
+        deeper_better_claim(single, sizes, chance_of),
+        lambda_o_claim(dual, [m[key_o] for m in seeds.values()]),
+        second_task_gain_claim(
+            s[key_p],
+            best_dual_p,
+            [m[key_p] for m in seeds.values()],
+            key_p,
+            "posture gains from the second task (best dual-task bAcc)",
+            CHANCE_POSTURE_BACC,
+        ),
+        second_task_gain_claim(
+            s["person_f1"],
+            triple["person_f1"],
+            [m["person_f1"] for m in seeds.values()],
+            "person_f1",
+            "multi-task training improves person classification (F1)",
+            chance_of["person_f1"],
+        ),
+        cost_claim(cost["single_ms"], cost["triple_ms"]),
+        best_backbone_claim(single),
+        gradnorm_claim(weighting["gradnorm"]),
+        uncertainty_weight_claim(uw[-1] if uw else None),
+        dwa_claim(weighting["dwa"], triple),
+        dropout_claim(rhos),
+        epoch_rule_claim(best_epoch),
+    ]
+
+
+def results_table(
+    *,
+    backbone: str,
+    single: dict,
+    steps_of: dict,
+    triple: dict,
+    choice: str,
+    triple_steps: int,
+    seed_spread: dict,
+    rhos: dict,
+    proposal_recall,
+) -> list[dict]:
+    """The final table: the paper's number, ours, and what is comparable. ``steps_of``:
+    (backbone, task) -> optimizer steps of that single-task run."""
+    tasks = ("orientation", "posture", "person")
+    rows = [
+        {
+            "quantity": f"Table I {b} {k}",
+            "paper": TABLE_I[b][i],
+            "ours": single[b][k],
+            "note": f"single-task, {steps_of[(b, t)]} steps on the twin (paper: up to 200 epochs)",
+        }
+        for b in single
+        for i, (t, k) in enumerate(zip(tasks, KEYS))
+    ]
+    rows += [
+        {
+            "quantity": f"triple-task {backbone} {k}",
+            "paper": TRIPLE.get(backbone, {}).get(k),
+            "ours": triple[k],
+            "note": f"Eq. 2 weights {choice}, {triple_steps} steps, seed spread "
+            f"{seed_spread[k]:.3g}",
+        }
+        for k in KEYS
+    ]
+    rows += [
+        {
+            "quantity": f"dropout sampling Spearman(spread, error) {t}",
+            "paper": None,
+            "ours": r,
+            "note": "the paper uses the spread in its tracker, reports no number",
+        }
+        for t, r in rhos.items()
+    ]
+    rows.append(
+        {
+            "quantity": "proposal recall",
+            "paper": None,
+            "ours": proposal_recall,
+            "note": "twin frames; the paper reports none",
+        }
+    )
+    return rows
+
+
+def verdict_rows(claims: list[dict]) -> list[dict]:
+    """Claims as table rows: claim, verdict word, margin, evidence."""
+    word = {True: "reproduced", False: "not reproduced", None: "not testable on this run"}
+    return [
+        {
+            "claim": c["claim"],
+            "verdict": word[c["reproduced"]],
+            "margin": c.get("margin"),
+            "evidence": c["evidence"],
+        }
+        for c in claims
+    ]

@@ -52,3 +52,37 @@ def real_patches(folder) -> list[tuple[str, Path, np.ndarray, np.ndarray]]:
         m = read_mask(mp) if mp != p and mp.exists() else d > 0
         out.append((patch_label(p), p, d, m))
     return out
+
+
+def twin_examples(records, labels, stride: int = 7) -> list[tuple[str, object]]:
+    """A twin patch of the same kind for each real label ('standing', ..., 'non-person',
+    'orientation'), picked every ``stride`` records so the row is not one identity."""
+    from perceptlab.person.formats import POSTURE_CLASSES
+
+    def kind(r) -> str:
+        if not r.is_person:
+            return "non-person"
+        if r.dataset == "orientation":
+            return "orientation"
+        return POSTURE_CLASSES[r.posture] if r.posture >= 0 else "other"
+
+    pools: dict[str, list] = {}
+    for r in records:
+        pools.setdefault(kind(r), []).append(r)
+    out = []
+    for k, lab in enumerate(labels):
+        pool = pools.get(lab, [])
+        if pool:
+            out.append((lab, pool[(stride * k) % len(pool)]))
+    return out
+
+
+def predict_real(model_path, real) -> list[dict]:
+    """The exported net on the real patches of :func:`real_patches`, as the predict
+    command prints them, plus the real label (from the file name)."""
+    from perceptlab.person.export import load_person_net
+    from perceptlab.person.predict import predict_patches
+
+    net, cfg = load_person_net(model_path)
+    rows = predict_patches(net, cfg, [(p.name, d, m) for _, p, d, m in real])
+    return [{**row, "real label": lab} for row, (lab, *_) in zip(rows, real)]

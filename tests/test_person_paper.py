@@ -1,0 +1,95 @@
+"""Claim functions of paper 000: known answers, margins and the not-testable cases."""
+
+from __future__ import annotations
+
+import pytest
+
+from perceptlab.person import paper
+
+KEYS = paper.KEYS
+
+
+def _m(o, p, i):
+    return {"orientation_mae_deg": o, "posture_bacc": p, "person_f1": i}
+
+
+def test_yardsticks():
+    assert paper.trivial_person_f1([1, 1, 0, 0]) == pytest.approx(2 * 0.5 / 1.5)
+    assert paper.trivial_person_f1([0, 0]) == 0.0
+    assert paper.chance("orientation_mae_deg") == 90.0
+    assert paper.chance("posture_bacc") == pytest.approx(1 / 3)
+    with pytest.raises(ValueError, match="person labels"):
+        paper.chance("person_f1")
+    assert paper.improvement("orientation_mae_deg", 20.0, 30.0) == 10.0
+    assert paper.improvement("posture_bacc", 0.8, 0.9) == pytest.approx(-0.1)
+    assert paper.spread([0.1, 0.4, float("nan"), 0.2]) == pytest.approx(0.3)
+
+
+def test_targets_and_within():
+    c = paper.targets_claim(_m(24.0, 0.91, 0.96), dict(zip(KEYS, (25, 0.9, 0.97))))
+    assert c["reproduced"] is False and "person_f1 0.96 (misses 0.97)" in c["evidence"]
+    assert paper.targets_claim(_m(25.0, 0.9, 0.97), dict(zip(KEYS, (25, 0.9, 0.97))))["reproduced"]
+    w = paper.within_claim(_m(20.0, 0.9, 0.95), _m(21.8, 0.82, 0.95), 0.1)
+    # orientation slack 1.1 - 1.09 = 0.01; posture 0.82/0.9 - 0.9 = 0.0111; person 0.1
+    assert w["reproduced"] is True and w["margin"] == pytest.approx(0.01)
+    w = paper.within_claim(_m(20.0, 0.9, 0.95), _m(23.0, 0.9, 0.95), 0.1)
+    assert w["reproduced"] is False and w["margin"] == pytest.approx(-0.05)
+
+
+def test_deeper_better():
+    chance = {"orientation_mae_deg": 90.0, "posture_bacc": 1 / 3, "person_f1": 0.5}
+    single = {b: _m(40 - 5 * k, 0.5 + 0.1 * k, 0.8 + 0.05 * k) for k, b in enumerate("abcd")}
+    sizes = {b: k for k, b in enumerate("abcd")}
+    c = paper.deeper_better_claim(single, sizes, chance)
+    assert c["reproduced"] is True and c["margin"] == pytest.approx(1.0)
+    c = paper.deeper_better_claim(single, {b: -k for b, k in sizes.items()}, chance)
+    assert c["reproduced"] is False and c["margin"] == pytest.approx(-1.0)
+    at_chance = {b: _m(91.0, 0.33, 0.4) for b in "abcd"}
+    assert paper.deeper_better_claim(at_chance, sizes, chance)["reproduced"] is None
+
+
+def test_lambda_o():
+    dual = {"0.5": _m(40, 0.8, None), "0.8": _m(30, 0.8, None), "0.9": _m(28, 0.8, None)}
+    c = paper.lambda_o_claim(dual, [28.0, 30.0, 31.0])  # spread 3
+    assert c["margin"] == pytest.approx(12.0) and c["seed_spread"] == 3.0 and c["reproduced"]
+    c = paper.lambda_o_claim(dual, [20.0, 40.0, 30.0])  # spread 20 > margin 12
+    assert c["reproduced"] is False
+    assert paper.lambda_o_claim({"0.9": _m(28, 0.8, None)}, [1.0])["reproduced"] is None
+    flat = {"0.5": _m(89, 0.8, None), "0.9": _m(88, 0.8, None)}
+    assert paper.lambda_o_claim(flat, [1.0, 2.0, 3.0])["reproduced"] is None  # at chance
+
+
+def test_second_task_gain():
+    k = "posture_bacc"
+    c = paper.second_task_gain_claim(0.80, 0.86, [0.84, 0.85, 0.86], k, "gain", 1 / 3)
+    assert c["reproduced"] is True and c["margin"] == pytest.approx(0.06)
+    c = paper.second_task_gain_claim(0.80, 0.81, [0.84, 0.85, 0.86], k, "gain", 1 / 3)
+    assert c["reproduced"] is False
+    assert paper.second_task_gain_claim(0.8, 0.9, [0.8, 0.81], k, "g", 1 / 3)["reproduced"] is None
+    assert paper.second_task_gain_claim(0.3, 0.32, [0.3] * 3, k, "g", 1 / 3)["reproduced"] is None
+
+
+def test_cost_and_others():
+    assert paper.cost_claim(1.0, 1.1)["reproduced"] is True
+    c = paper.cost_claim(1.0, 2.0)
+    assert c["reproduced"] is False and c["margin"] == pytest.approx(-0.75)
+    assert paper.gradnorm_claim({"diverged": True})["reproduced"] is True
+    assert paper.gradnorm_claim({"diverged": False, "person_f1": 0.9})["reproduced"] is False
+    assert paper.uncertainty_weight_claim([0.01, 0.02, 1.0])["reproduced"] is True
+    assert paper.uncertainty_weight_claim([0.5, 0.02, 1.0])["reproduced"] is False
+    assert paper.uncertainty_weight_claim(None)["reproduced"] is None
+    grid = _m(20, 0.9, 0.95)
+    assert paper.dwa_claim(_m(25, 0.9, 0.95), grid)["reproduced"] is True
+    assert paper.dwa_claim(_m(19, 0.91, 0.96), grid)["reproduced"] is False
+    assert paper.dwa_claim({"diverged": True}, grid)["reproduced"] is False
+    assert paper.dropout_claim({"a": 0.2, "b": 0.1})["margin"] == pytest.approx(0.1)
+    assert paper.dropout_claim({"a": 0.2, "b": None})["reproduced"] is None
+    ep = {"rank_sum": _m(20, 0.9, 0.95), "best_orientation": _m(19, 0.8, 0.9)}
+    c = paper.epoch_rule_claim(ep)
+    assert c["reproduced"] is True  # rank sums 4 and 5
+    single = {"mobilenet_v2_1.0": _m(5, 0.95, 0.99), "a": _m(6, 0.9, 0.98), "b": _m(7, 0.8, 0.9)}
+    assert paper.best_backbone_claim(single)["reproduced"] is True
+    single["a"] = _m(4, 0.9, 0.98)
+    assert paper.best_backbone_claim(single)["reproduced"] is False
+    rows = paper.verdict_rows([c, paper.uncertainty_weight_claim(None)])
+    assert [r["verdict"] for r in rows] == ["reproduced", "not testable on this run"]
