@@ -1,4 +1,6 @@
-"""``make bench`` for paper 000: region-proposal time per 512x424 frame on one core.
+"""``make bench`` for paper 000: region-proposal time per 512x424 frame on one core, and
+the training throughput of the person nets (samples/s of a triple-task optimizer step,
+eager fp32 against the accel fast path: bf16 autocast + channels_last where the CPU has it).
 
 The paper's preprocessing (point cloud, ground plane, labels, ground histogram,
 clusters, boxes) takes 4 ms on one CPU core in C++; this measures our numpy version on
@@ -7,9 +9,72 @@ twin frames, single-threaded, as the median over frames and repeats.
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
+
+
+def _train_steps(net, fast, batch: dict, n: int) -> float:
+    """Seconds of ``n`` triple-task Adam steps of ``net`` on ``batch`` (after a warm-up)."""
+    import torch
+
+    from perceptlab.person.losses import task_losses
+    from perceptlab.person.models import TASKS
+
+    fast.prepare(net)
+    opt = torch.optim.Adam(net.parameters(), 1e-3)
+    x = fast.inputs(batch["x"])
+    t0 = 0.0
+    for i in range(n + 1):
+        if i == 1:  # the first step builds oneDNN primitives: not timed
+            t0 = time.perf_counter()
+        opt.zero_grad(set_to_none=True)
+        with fast.autocast():
+            out = net(x)
+        sum(task_losses({k: v.float() for k, v in out.items()}, batch, TASKS)).backward()
+        opt.step()
+    return time.perf_counter() - t0
+
+
+def training_throughput(quick: bool = False) -> list[dict]:
+    """Samples/s of triple-task training steps (von Mises + cross-entropies, Adam) of
+    DONet at 126x48 and ResNet18 at 64x64: eager fp32 against the accel fast path, on
+    random patches. The 1-minute load average is recorded beside each row (the machine
+    may be shared)."""
+    import torch
+
+    from perceptlab.accel import resolve
+    from perceptlab.person.models import build_person_net
+
+    rows = []
+    for backbone, size, batch in (("donet", (126, 48), 32), ("resnet18", (64, 64), 32)):
+        g = torch.Generator().manual_seed(0)
+        b = {
+            "x": torch.rand(batch, 1, *size, generator=g),
+            "person": torch.randint(0, 2, (batch,), generator=g),
+            "posture": torch.randint(0, 3, (batch,), generator=g),
+            "orientation": torch.rand(batch, generator=g) * 360,
+        }
+        for precision, layout in (("fp32", False), ("auto", "auto")):
+            torch.manual_seed(0)
+            net = build_person_net(backbone)
+            fast = resolve(precision, channels_last=layout, model=net)
+            n = 2 if quick else 8
+            dt = _train_steps(net, fast, b, n)
+            rows.append(
+                {
+                    "backbone": backbone,
+                    "input": f"{size[0]}x{size[1]}",
+                    "batch": batch,
+                    "precision": fast.precision,
+                    "channels_last": fast.channels_last,
+                    "samples_per_s": round(n * batch / dt, 1),
+                    "threads": torch.get_num_threads(),
+                    "load_avg_1min": round(os.getloadavg()[0], 2),
+                }
+            )
+    return rows
 
 
 def run(quick: bool = False) -> dict:
@@ -44,4 +109,5 @@ def run(quick: bool = False) -> dict:
         "proposals_per_frame": float(np.mean(n_props)),
         "frames": len(frames),
         "paper_ms": 4.0,
+        "training_throughput": training_throughput(quick),
     }
