@@ -44,6 +44,10 @@ bench: $(STAMP)
 stubs: $(STAMP)
 	$(BIN)/python -m perceptlab.stubs
 
+# the one command that downloads: ImageNet checkpoints into the torch cache (see README)
+weights: $(STAMP)
+	$(BIN)/python -m perceptlab.weights
+
 clean:
 	rm -rf results .pytest_cache .ruff_cache
 	find . -name __pycache__ -not -path "./$(VENV)/*" -prune -exec rm -rf {} +

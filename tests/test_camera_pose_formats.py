@@ -4,6 +4,7 @@ known answers, the committed stubs, and bad input named by file and line."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -160,3 +161,79 @@ def test_committed_stubs_load_and_agree_with_their_calibration():
     frame = [int(Path(p).stem.split("_")[-1]) for p in dome["train"].images]
     frame_test = [int(Path(p).stem.split("_")[-1]) for p in dome["test"].images]
     assert max(frame) < min(frame_test)
+
+
+def test_quaternion_not_unit_length_is_normalised_and_counted(tmp_path):
+    rows = [
+        "seq1/a.png 1 2 3 1 0 0 0",
+        "seq1/b.png 1 2 3 2 0 0 0",  # norm 2: a release's unnormalised quaternion
+        "seq1/c.png 1 2 3 0.6 0.8 0 0.0001",  # off 1 by 5e-9: rounding, not counted
+        "seq1/d.png 1 2 3 -0.5 0.5 0.5 0.4",  # norm sqrt(0.91)
+    ]
+    split = read_cambridge(_scene(tmp_path, rows))
+    assert split.n_renormalised == 2
+    np.testing.assert_allclose(np.linalg.norm(split.wpqr, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(split.wpqr[1], [1, 0, 0, 0])
+    np.testing.assert_allclose(split.wpqr[3], np.array([0.5, -0.5, -0.5, -0.4]) / 0.91**0.5)
+
+
+# <repo root>/../shared/real_data; PERCEPTLAB_REAL_DATA points elsewhere (a git worktree)
+REAL = Path(
+    os.environ.get(
+        "PERCEPTLAB_REAL_DATA", Path(__file__).resolve().parents[2] / "shared" / "real_data"
+    )
+)
+
+
+@pytest.mark.skipif(not (REAL / "cambridge_shopfacade").is_dir(), reason="no real_data folder")
+def test_real_cambridge_shopfacade_lists():
+    root = REAL / "cambridge_shopfacade"
+    got = {
+        s: read_cambridge(root / f"dataset_{s}.txt", check_images=False) for s in ("train", "test")
+    }
+    assert len(got["train"]) == 231 and len(got["test"]) == 103  # the README's row counts
+    for split in got.values():
+        assert split.images[0].startswith("seq") and split.images[0].endswith(".png")
+        np.testing.assert_allclose(np.linalg.norm(split.wpqr, axis=1), 1.0, atol=1e-12)
+        assert np.all(split.wpqr[:, 0] >= 0)
+        # a street facade: tens of metres along the shops, a few metres of height
+        span = np.ptp(split.xyz, axis=0)
+        assert span[:2].max() > 10 and span[2] < 5
+        assert set(split.locations()) <= {f"seq{i}" for i in range(1, 10)}
+    # the ShopFacade rows are unit length to their six printed decimals
+    assert got["train"].n_renormalised == 0 and got["test"].n_renormalised == 0
+    # the reader's rows are the file's rows: first data line of the training list
+    first = (root / "dataset_train.txt").read_text().splitlines()[3].split()
+    assert got["train"].images[0] == first[0]
+    np.testing.assert_allclose(got["train"].xyz[0], [float(v) for v in first[1:4]])
+
+
+@pytest.mark.skipif(not (REAL / "panoptic").is_dir(), reason="no real_data folder")
+def test_real_panoptic_calibration_520_cameras(tmp_path):
+    path = REAL / "panoptic" / "calibration_160906_band2.json"
+    cams = read_panoptic_calibration(path)
+    assert len(cams) == 520 and len({c.name for c in cams}) == 520
+    raw = json.loads(path.read_text())["cameras"]
+    kinds = {c["type"] for c in raw}
+    assert {"vga", "hd"} <= kinds
+    for c in cams:
+        np.testing.assert_allclose(c.R @ c.R.T, np.eye(3), atol=1e-5)
+        assert c.K[0, 0] > 0 and c.K[1, 1] > 0 and c.dist_coef.shape == (5,)
+    poses = panoptic_poses(cams)
+    centres = np.array([p[0] for p in poses.values()])
+    # the Panoptic dome is about 5.5 m across: every centre lies within a few metres
+    assert np.linalg.norm(centres - centres.mean(0), axis=1).max() < 5
+    assert np.ptp(centres, axis=0).max() > 3
+    # VGA cameras on panels 1-20 (480 places, one missing here), HD on panel 0, Kinects 50
+    count = {k: sum(r["type"] == k for r in raw) for k in kinds}
+    assert count == {"vga": 479, "hd": 31, "kinect-color": 10}
+    vga = [c for c, r in zip(cams, raw) if r["type"] == "vga"]
+    assert {c.panel for c in vga} == set(range(1, 21))
+    assert {c.panel for c, r in zip(cams, raw) if r["type"] == "hd"} == {0}
+    # through the converter: a Cambridge list whose centres are the calibration's
+    images = ["vgaImgs/01_01/01_01_00000001.jpg", "hdImgs/00_03/00_03_00000001.jpg"]
+    out = panoptic_to_cambridge(path, images, tmp_path / "dataset_test.txt")
+    split = read_cambridge(out, check_images=False)
+    np.testing.assert_allclose(split.xyz[0], poses["01_01"][0], atol=1e-5)
+    np.testing.assert_allclose(split.xyz[1], poses["00_03"][0], atol=1e-5)
+    assert split.n_renormalised == 0

@@ -20,12 +20,15 @@ from perceptlab.camera_pose.experiment import (
 )
 from perceptlab.camera_pose.lsa import LSA
 from perceptlab.camera_pose.models import (
+    BestEpochPose,
     CombinedDomainModel,
+    ConvTrunk,
     DomainRelationshipAgent,
     DomainSpecificAgent,
     arrange_method_a,
     arrange_method_b,
     grid_shape,
+    input_grid,
 )
 from perceptlab.camera_pose.pipeline import run_set
 
@@ -69,9 +72,9 @@ def test_fc7_is_torchvision_vgg19_classifier_5(tmp_path):
     # a checkpoint in the hub layout is found and loaded; none there means None
     assert fx.find_vgg19_weights(tmp_path) is None
     (tmp_path / "checkpoints").mkdir()
-    torch.save(ref.state_dict(), tmp_path / "checkpoints" / "vgg19-test.pth")
+    torch.save(ref.state_dict(), tmp_path / "checkpoints" / "vgg19-dcbb9e9d.pth")
     path = fx.find_vgg19_weights(tmp_path)
-    assert path.name == "vgg19-test.pth"
+    assert path.name == "vgg19-dcbb9e9d.pth"
     with torch.no_grad():
         torch.testing.assert_close(fx.VGG19FC7(path)(x), want)
 
@@ -150,6 +153,49 @@ def test_network_shapes_and_method_arrangements():
         DomainSpecificAgent((8, 8), n_dense=3)
 
 
+def test_layouts_and_pooling():
+    assert input_grid(64, "grid") == (8, 8) and input_grid(64, "row") == (1, 64)
+    with pytest.raises(ValueError, match="layout"):
+        input_grid(64, "spiral")
+    x = torch.randn(3, 64)
+    for grid, pooling, feats in (
+        ((8, 8), "max", 16 * 2 * 2),
+        ((1, 64), "max", 16 * 16),
+        ((1, 64), "none", 16 * 64),
+        ((8, 8), "none", 16 * 64),
+    ):
+        trunk = ConvTrunk(grid, (8, 8, 8, 16), pooling=pooling)
+        assert trunk.out_features == feats
+        assert trunk(x.view(-1, 1, *grid)).shape == (3, feats)
+        assert CombinedDomainModel(grid, pooling=pooling)(x).shape == (3, 7)
+        assert DomainSpecificAgent(grid, pooling=pooling)(x).shape == (3, 7)
+    assert DomainRelationshipAgent(2, 128, pooling="none")(torch.randn(3, 2, 128)).shape == (3, 7)
+    # without pooling every LSA component reaches the dense layers: changing component 63
+    # alone changes the trunk's features
+    torch.manual_seed(0)
+    trunk = ConvTrunk((1, 64), pooling="none")
+    y = x.clone()
+    y[:, 63] += 1.0
+    assert not torch.allclose(trunk(x.view(-1, 1, 1, 64)), trunk(y.view(-1, 1, 1, 64)))
+    with pytest.raises(ValueError, match="pooling"):
+        ConvTrunk((8, 8), pooling="avg")
+
+
+def test_best_epoch_pose_takes_rotation_and_translation_apart():
+    torch.manual_seed(0)
+    a, b = DomainSpecificAgent((4, 4)), DomainSpecificAgent((4, 4))
+    both = BestEpochPose(a, b)
+    x = torch.randn(5, 16)
+    with torch.no_grad():
+        out = both(x)
+        torch.testing.assert_close(out[:, :4], a(x)[:, :4])
+        torch.testing.assert_close(out[:, 4:], b(x)[:, 4:])
+        o2, hid = both(x, return_hidden=True)
+        torch.testing.assert_close(o2, out)
+        torch.testing.assert_close(hid[:, :64], a(x, return_hidden=True)[1][:, :64])
+        torch.testing.assert_close(hid[:, 64:], b(x, return_hidden=True)[1][:, 64:])
+
+
 def test_training_sets_keep_ratios_and_nest():
     sets = make_sets(30, 30, 20, np.random.default_rng(0))
     for name, (a, b) in SET_RATIOS.items():
@@ -226,7 +272,17 @@ def test_pipeline_same_seed_same_metrics_and_learns():
     assert r1["best_model"] in ("single", "ensemble_a", "ensemble_b")
     assert r1["n_train"] == 48 and r1["n_val"] == 8 and r1["grid"] == (4, 4)
     assert 0 < r1["lsa"].retained_energy <= 1
-    assert r1["baselines"]["mean"] > 0.5 and r1["baselines"]["ridge"] < r1["baselines"]["mean"]
+    b = {k: v["rmse"] for k, v in r1["baselines"].items()}
+    assert b["mean"] > 0.5 and b["ridge"] < b["mean"] and np.isfinite(b["domain_mean"])
+    # the curves of the chosen models are kept, one entry per epoch
+    assert set(r1["curves"]) == {
+        "single",
+        "agent_indoor",
+        "agent_outdoor",
+        "ensemble_a",
+        "ensemble_b",
+    }
+    assert all(len(h) == 4 for h in r1["curves"].values())
     # holdout stacking: the combined model is untouched, the ensemble changes
     assert r3["single"]["score"]["rmse"] == r1["single"]["score"]["rmse"]
     assert r3["ensemble_b"]["score"]["rmse"] != r1["ensemble_b"]["score"]["rmse"]
@@ -257,7 +313,14 @@ def test_combined_model_learns_a_linear_pose_map(optimizer):
         progress=False,
     )
     assert r.history[0]["val_rmse"] > 0.9
-    assert r.history[r.best_epoch]["val_rmse"] < 0.8
+    assert r.val_rmse < 0.8
+    # rotation and translation keep their own best epochs, so the pair is at least as good
+    # as the best single epoch
+    rot = [h["val_rotation_rmse"] for h in r.history]
+    trans = [h["val_translation_rmse"] for h in r.history]
+    assert r.rotation_epoch == int(np.argmin(rot)) and r.translation_epoch == int(np.argmin(trans))
+    assert r.val_rmse == pytest.approx((min(rot) + min(trans)) / 2, rel=1e-5)
+    assert r.val_rmse <= min(h["val_rmse"] for h in r.history) + 1e-9
 
 
 def _fake(single, a, b, mean=1.0):
@@ -265,28 +328,68 @@ def _fake(single, a, b, mean=1.0):
         "single": {"score": {"rmse": single}},
         "ensemble_a": {"score": {"rmse": a}},
         "ensemble_b": {"score": {"rmse": b}},
-        "baselines": {"mean": mean},
+        "baselines": {"mean": {"rmse": mean}},
     }
+
+
+def _seeds(single, a, b, mean=1.0, jitter=(0.0, 0.01, -0.01)):
+    return [_fake(single + j, a + j, b + j, mean) for j in jitter]
+
+
+def test_compare_known_answers():
+    from perceptlab.camera_pose.paper import compare
+
+    # A 0.40 vs B 0.60, seed ranges 0.02: a clear win with skill
+    c = compare([0.39, 0.40, 0.41], [0.59, 0.60, 0.61], [1, 1, 1], ("A", "B"))
+    assert c["verdict"] == "reproduced" and c["margin"] == pytest.approx(0.2)
+    assert c["spread"] == pytest.approx(0.02) and c["skill"]["A"] == pytest.approx(0.6)
+    # the other way round: testable, against the claim
+    assert compare([0.6, 0.6, 0.6], [0.4, 0.41, 0.42], [1, 1, 1])["verdict"] == "not reproduced"
+    # gap 0.01 inside a 0.05 spread: not testable
+    c = compare([0.50, 0.55, 0.52], [0.53, 0.54, 0.56], [1, 1, 1])
+    assert c["verdict"] == "not testable" and "spread" in c["reason"]
+    # both models within 10 % of the mean predictor: no skill, not testable
+    c = compare([0.95, 0.95, 0.95], [0.99, 0.99, 0.99], [1, 1, 1], ("A", "B"))
+    assert c["verdict"] == "not testable" and "only 5%" in c["reason"]
+    # exactly 10 % is enough (B at 0.9 of the mean), 9 % is not
+    assert compare([0.5] * 3, [0.9] * 3, [1.0] * 3)["verdict"] == "reproduced"
+    assert compare([0.5] * 3, [0.91] * 3, [1.0] * 3)["verdict"] == "not testable"
+    # fewer than three seeds
+    assert "3 needed" in compare([0.4, 0.4], [0.6, 0.6], [1, 1])["reason"].replace("at least ", "")
+    with pytest.raises(ValueError, match="length"):
+        compare([0.4], [0.6, 0.6], [1])
 
 
 def test_claims_follow_the_numbers():
     from perceptlab.camera_pose.paper import check_claims
 
     paper_like = {
-        "set1": _fake(0.474, 0.495, 0.131),
-        "set2": _fake(0.548, 0.391, 0.137),
-        "set3": _fake(0.495, 0.686, 0.112),
+        "set1": _seeds(0.474, 0.495, 0.131),
+        "set2": _seeds(0.548, 0.391, 0.137),
+        "set3": _seeds(0.495, 0.686, 0.112),
     }
-    assert [c["reproduced"] for c in check_claims(paper_like)] == [True, True, True]
-    # Method B no better than the mean predictor: stable, but not "keeping its accuracy"
-    flat = {s: _fake(0.5, 0.9, 0.99, mean=0.98) for s in ("set1", "set2", "set3")}
-    assert [c["reproduced"] for c in check_claims(flat)] == [False, False, False]
+    claims = check_claims(paper_like)
+    assert [c["reproduced"] for c in claims] == [True, True, True]
+    assert all({"margin", "spread", "verdict", "evidence"} <= set(c) for c in claims)
+    assert claims[0]["margin"] == pytest.approx(0.474 - 0.131)  # the smallest of the 3 sets
+    assert claims[0]["spread"] == pytest.approx(0.02)
+    # the models sit at the mean predictor: nothing is testable, whatever the order
+    flat = {s: _seeds(0.99, 0.97, 0.95, mean=1.0) for s in ("set1", "set2", "set3")}
+    assert [c["reproduced"] for c in check_claims(flat)] == [None, None, None]
+    assert all(c["verdict"] == "not testable" for c in check_claims(flat))
+    # one set where B clearly loses to the single model: not reproduced
+    mixed = dict(paper_like, set2=_seeds(0.3, 0.6, 0.5))
+    assert check_claims(mixed)[0]["reproduced"] is False
+    # Method B drifts on Set 2 in every seed: the imbalance claim fails
     drift = {
-        "set1": _fake(0.5, 0.4, 0.1),
-        "set2": _fake(0.5, 0.4, 0.2),
-        "set3": _fake(0.5, 0.4, 0.1),
+        "set1": _seeds(0.5, 0.4, 0.1),
+        "set2": _seeds(0.5, 0.4, 0.2),
+        "set3": _seeds(0.5, 0.4, 0.1),
     }
     assert [c["reproduced"] for c in check_claims(drift)] == [True, True, False]
+    # a single seed: the comparisons are not testable
+    one = {s: v[:1] for s, v in paper_like.items()}
+    assert [c["reproduced"] for c in check_claims(one)] == [None, None, None]
 
 
 def test_table1_rows_name_sweep_variants_apart():
@@ -305,3 +408,34 @@ def test_table1_rows_name_sweep_variants_apart():
     rows = table1_rows({"set1": {"combined": entries}})
     assert len({r["quantity"] for r in rows}) == 2 and [r["ours"] for r in rows] == [0.61, 0.72]
     assert all(r["paper"] == 0.474 for r in rows) and "size 1x2" in rows[1]["quantity"]
+
+
+def test_fast_path_choice_measures_parity(monkeypatch, tmp_path):
+    import cv2
+
+    from perceptlab.accel import FP32, FastPath
+
+    monkeypatch.setattr(fx, "VGG19FC7", _CountingNet)
+    rng = np.random.default_rng(0)
+    paths = []
+    for i in range(3):
+        p = tmp_path / f"im{i}.png"
+        cv2.imwrite(str(p), rng.integers(0, 255, (40, 40, 3), dtype=np.uint8))
+        paths.append(p)
+    fast, info = fx.choose_fast_path(paths, size=32, precision="fp32")
+    assert fast == FP32 and info["chosen"] == "fp32"
+    net = _CountingNet()
+    x = fx.load_images(paths, 32)
+    assert fx.fc7_parity(net, x, FP32)["rel_l2"] == 0.0
+    bf16 = FastPath("bf16", device_type="cpu", reason="test")
+    par = fx.fc7_parity(net, x, bf16)
+    assert 0 < par["rel_l2"] < 0.05 and par["rel_l2_max"] >= par["rel_l2_median"]
+    # a tolerance below the measured distance falls back to fp32 under "auto" only
+    monkeypatch.setattr(fx, "accel_resolve", lambda *a, **k: bf16)
+    fast, info = fx.choose_fast_path(paths, size=32, precision="auto", tolerance=1e-9)
+    assert fast == FP32 and info["chosen"] == "fp32" and "> 0%" in info["reason"]
+    fast, info = fx.choose_fast_path(paths, size=32, precision="auto", tolerance=0.5)
+    assert fast.precision == "bf16" and info["chosen"] == "bf16"
+    # the precision is part of the cache key
+    assert fx.weights_id(None, 0, bf16) == "random(seed=0)|bf16"
+    assert fx.weights_id(None, 0) == "random(seed=0)"

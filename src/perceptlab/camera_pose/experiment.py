@@ -11,47 +11,24 @@ and 2 arccos|<q, q_hat>| (degrees) of the normalised predicted quaternion.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from perceptlab.camera_pose.models import BestEpochPose
 from perceptlab.geometry import quat_canonical
+from perceptlab.io import save_with
 from perceptlab.metrics import pose_rmse_eq1, rotation_error_deg, translation_error
 from perceptlab.train import fit
 
 DOMAINS = ("indoor", "outdoor")
 SET_RATIOS = {"set1": (1, 1), "set2": (3, 1), "set3": (1, 3)}  # indoor : outdoor (section 3.1)
-PAPER_TRAIN, PAPER_TEST_PER_DOMAIN = 2000, 578
-PAPER_TABLE1 = {  # minimum average RMSE of the combined-domain single model, Table 1
-    "set1": {
-        "tanh+linear/4": 0.616,
-        "tanh+linear/2": 0.655,
-        "tanh+relu+linear/4": 0.474,
-        "tanh+relu+linear/2": 0.602,
-    },
-    "set2": {
-        "tanh+linear/4": 0.675,
-        "tanh+linear/2": 0.548,
-        "tanh+relu+linear/4": 0.551,
-        "tanh+relu+linear/2": 0.697,
-    },
-    "set3": {
-        "tanh+linear/4": 0.620,
-        "tanh+linear/2": 0.684,
-        "tanh+relu+linear/4": 0.495,
-        "tanh+relu+linear/2": 0.548,
-    },
-}
-PAPER_TABLE2 = {  # Table 2: combined-domain single model, ensemble Method A, Method B
-    "set1": (0.474, 0.495, 0.131),
-    "set2": (0.548, 0.391, 0.137),
-    "set3": (0.495, 0.686, 0.112),
-}
-PAPER_REFERENCE_33 = 2.501  # Table 2, [33], set 1
 
 
 def pose_targets(split) -> np.ndarray:
@@ -112,21 +89,34 @@ class TargetScaler:
         return np.asarray(z, np.float64) * self.std_ + self.mean_
 
 
-def make_optimizer(name: str, params, lr: float | None = None):
-    """Adam (lr 1e-3) or Adadelta (lr 1.0), the paper's two optimisers."""
+def make_optimizer(name: str, params, lr: float | None = None, weight_decay: float = 0.0):
+    """Adam (lr 1e-3) or Adadelta (lr 1.0), the paper's two optimisers. With
+    ``weight_decay`` > 0, Adam is AdamW (decoupled decay, as Adam's L2 term would be
+    rescaled per weight) and Adadelta gets it as an L2 term."""
     if name == "adam":
+        if weight_decay > 0:
+            return torch.optim.AdamW(params, lr=lr or 1e-3, weight_decay=weight_decay)
         return torch.optim.Adam(params, lr=lr or 1e-3)
     if name == "adadelta":
-        return torch.optim.Adadelta(params, lr=lr or 1.0)
+        return torch.optim.Adadelta(params, lr=lr or 1.0, weight_decay=weight_decay)
     raise ValueError(f"optimizer must be 'adam' or 'adadelta', got {name!r}")
 
 
-def _pose_loss(model, batch, device):
-    x, y = (b.to(device) for b in batch)
-    out = model(x)
-    lr = torch.mean((out[:, :4] - y[:, :4]) ** 2)
-    lt = torch.mean((out[:, 4:] - y[:, 4:]) ** 2)
-    return lr + lt, {"rot_mse": float(lr.detach()), "trans_mse": float(lt.detach())}
+def _pose_loss(input_noise: float = 0.0):
+    """The loss of section 2.1: MSE of the 4 rotation plus MSE of the 3 translation
+    parameters. ``input_noise``: std of Gaussian noise added to the (standardised) inputs
+    of each training batch, a regulariser for a few hundred training images."""
+
+    def loss(model, batch, device):
+        x, y = (b.to(device) for b in batch)
+        if input_noise > 0:
+            x = x + input_noise * torch.randn_like(x)
+        out = model(x)
+        lr = torch.mean((out[:, :4] - y[:, :4]) ** 2)
+        lt = torch.mean((out[:, 4:] - y[:, 4:]) ** 2)
+        return lr + lt, {"rot_mse": float(lr.detach()), "trans_mse": float(lt.detach())}
+
+    return loss
 
 
 def predict(model, X, batch: int = 1024) -> np.ndarray:
@@ -135,6 +125,39 @@ def predict(model, X, batch: int = 1024) -> np.ndarray:
         return np.concatenate(
             [model(torch.as_tensor(X[i : i + batch])).numpy() for i in range(0, len(X), batch)]
         )
+
+
+@dataclass
+class PoseFit:
+    """What :func:`train_regressor` returns.
+
+    model        :class:`BestEpochPose`: rotation from ``rotation_epoch``, translation from
+                 ``translation_epoch`` (the best validation epoch of each, apart)
+    history      per epoch: ``train_loss``, ``rot_mse``, ``trans_mse`` (training, on the
+                 standardised targets), ``val_rotation_rmse``, ``val_translation_rmse``,
+                 ``val_rmse`` (their mean, Eq. 1), ``lr``, ``seconds``
+    val_rmse     Eq. 1 on the validation part with the two kept epochs
+    """
+
+    model: torch.nn.Module
+    history: list[dict]
+    rotation_epoch: int
+    translation_epoch: int
+    val_rmse: float
+
+    @property
+    def best_epoch(self) -> int:
+        """The later of the two kept epochs (how long training was useful)."""
+        return max(self.rotation_epoch, self.translation_epoch)
+
+
+def _val_scores(yv, p) -> dict:
+    e = pose_rmse_eq1(yv[:, :4], p[:, :4], yv[:, 4:], p[:, 4:])
+    return {
+        "val_rotation_rmse": e["rotation_rmse"],
+        "val_translation_rmse": e["translation_rmse"],
+        "val_rmse": e["average_rmse"],
+    }
 
 
 def train_regressor(
@@ -149,14 +172,20 @@ def train_regressor(
     optimizer: str,
     seed: int = 0,
     lr=None,
+    weight_decay: float = 0.0,
+    input_noise: float = 0.0,
     checkpoint_dir=None,
     progress: bool = False,
     desc: str = "train",
-):
-    """Fit ``model`` on (X, y) with the MSE of rotation plus that of translation.
+) -> PoseFit:
+    """Fit ``model`` (X (N, k) or (N, a, L) -> (N, 7)) on standardised targets y (N, 7)
+    with the MSE of rotation plus that of translation, through :func:`perceptlab.train.fit`
+    (checkpointed and resumable under ``checkpoint_dir``).
 
-    The epoch kept is the one with the lowest validation Eq. 1 average RMSE. Returns the
-    FitResult of :func:`perceptlab.train.fit` (its ``model`` holds the kept weights).
+    As in the paper, the best epoch is chosen for rotation and for translation apart: the
+    lowest validation RMSE of the 4 rotation and of the 3 translation parameters. fit keeps
+    the rotation one; the translation one is kept by the evaluation hook (and written to
+    ``checkpoint_dir/best_translation.pt``, so a resumed run keeps it too).
     """
     X, y = torch.as_tensor(X, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
     gen = torch.Generator().manual_seed(seed)
@@ -164,23 +193,41 @@ def train_regressor(
         torch.utils.data.TensorDataset(X, y), batch_size=batch_size, shuffle=True, generator=gen
     )
     Xv, yv = np.asarray(X_val, np.float32), np.asarray(y_val)
+    trans_file = None if checkpoint_dir is None else Path(checkpoint_dir) / "best_translation.pt"
+    best_t = {"value": np.inf, "state": None}
+    resuming = trans_file is not None and (trans_file.parent / "last.pt").exists()
+    if resuming and trans_file.exists():
+        best_t = torch.load(trans_file, map_location="cpu", weights_only=True)
 
     def evaluate(m, _loader, _device):
-        p = predict(m, Xv)
-        return {"val_rmse": pose_rmse_eq1(yv[:, :4], p[:, :4], yv[:, 4:], p[:, 4:])["average_rmse"]}
+        scores = _val_scores(yv, predict(m, Xv))
+        # strictly better only: ties keep the earliest epoch, as the argmin below does
+        if scores["val_translation_rmse"] < best_t["value"]:
+            state = {k: v.detach().clone() for k, v in m.state_dict().items()}
+            best_t.update(value=scores["val_translation_rmse"], state=state)
+            if trans_file is not None:
+                save_with(trans_file, lambda p: torch.save(dict(best_t), p))
+        return scores
 
-    return fit(
+    r = fit(
         model,
         loader,
-        loss_fn=_pose_loss,
-        optimizer=make_optimizer(optimizer, model.parameters(), lr),
+        loss_fn=_pose_loss(input_noise),
+        optimizer=make_optimizer(optimizer, model.parameters(), lr, weight_decay),
         epochs=epochs,
         evaluate=evaluate,
-        select=("val_rmse", "min"),
+        select=("val_rotation_rmse", "min"),
         checkpoint_dir=checkpoint_dir,
         seed=seed,
         progress=progress,
         desc=desc,
+    )
+    t_epoch = int(np.nanargmin([h["val_translation_rmse"] for h in r.history]))
+    trans_model = copy.deepcopy(r.model)
+    trans_model.load_state_dict(best_t["state"])
+    both = BestEpochPose(r.model, trans_model).eval()
+    return PoseFit(
+        both, r.history, r.best_epoch, t_epoch, _val_scores(yv, predict(both, Xv))["val_rmse"]
     )
 
 

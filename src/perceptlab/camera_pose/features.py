@@ -3,9 +3,14 @@
 fc7 is the 4096-value output of the second fully connected layer after its ReLU:
 torchvision ``vgg19`` ``features`` -> ``avgpool`` -> flatten -> ``classifier[:5]``
 (fc6, ReLU, dropout, fc7, ReLU) in eval mode, on ImageNet-normalised RGB resized to
-``size`` x ``size`` (224 in the paper). ImageNet weights are used only when found in the
-local torch hub cache (``torch.hub.get_dir()/checkpoints/vgg19-*.pth``); nothing is
-downloaded. Random weights are a stand-in that the caller has to allow explicitly.
+``size`` x ``size`` (224 in the paper). ImageNet weights are used only when
+:mod:`perceptlab.weights` finds them in the torch cache (``make weights`` fetches them);
+nothing is downloaded here. Random weights are a stand-in the caller has to allow.
+
+Extraction may run on the fast path (:mod:`perceptlab.accel`: bf16 autocast and
+channels_last); :func:`fc7_parity` measures how far its features are from fp32, and the
+notebook uses it only where that distance stays within its tolerance. The precision is
+part of the cache key, so bf16 and fp32 features never mix.
 """
 
 from __future__ import annotations
@@ -18,6 +23,9 @@ import numpy as np
 import torch
 import torchvision
 
+from perceptlab import weights as pretrained
+from perceptlab.accel import FP32, FastPath
+from perceptlab.accel import resolve as accel_resolve
 from perceptlab.io import save_with
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -25,10 +33,9 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 def find_vgg19_weights(hub_dir=None) -> Path | None:
-    """Path of a cached torchvision VGG19 ImageNet checkpoint, or None."""
-    root = Path(hub_dir) if hub_dir is not None else Path(torch.hub.get_dir())
-    found = sorted((root / "checkpoints").glob("vgg19-*.pth"))
-    return found[0] if found else None
+    """Path of the cached torchvision VGG19 ImageNet checkpoint
+    (``<hub dir>/checkpoints/vgg19-dcbb9e9d.pth``), or None."""
+    return pretrained.path("vgg19", hub_dir)
 
 
 class VGG19FC7(torch.nn.Module):
@@ -53,9 +60,40 @@ class VGG19FC7(torch.nn.Module):
         return self.fc7(torch.flatten(self.avgpool(self.features(x)), 1))
 
 
-def weights_id(weights_path, seed: int) -> str:
-    """A label for the weights: the checkpoint name, or ``random(seed=...)``."""
-    return Path(weights_path).name if weights_path is not None else f"random(seed={seed})"
+def weights_id(weights_path, seed: int, fast: FastPath = FP32) -> str:
+    """A label for the weights (the checkpoint name, or ``random(seed=...)``) and, off
+    fp32, the precision (``vgg19-dcbb9e9d.pth|bf16``): the features depend on both."""
+    wid = Path(weights_path).name if weights_path is not None else f"random(seed={seed})"
+    return wid if fast.precision == "fp32" else f"{wid}|{fast.precision}"
+
+
+def run_fc7(net, x: torch.Tensor, fast: FastPath = FP32) -> torch.Tensor:
+    """``net(x)`` on ``fast`` (bf16 autocast, channels_last input), as fp32 (B, 4096)."""
+    with torch.inference_mode(), fast.autocast():
+        return net(fast.inputs(x)).float()
+
+
+def fc7_parity(net, x: torch.Tensor, fast: FastPath) -> dict:
+    """How far fc7 on ``fast`` is from fp32 on the images ``x`` (B, 3, H, W).
+
+    Returns the relative L2 distance ||f_fast - f_fp32|| / ||f_fp32|| over the whole batch
+    (``rel_l2``) and per image (``rel_l2_max``, ``rel_l2_median``). ``net`` is left in
+    its contiguous layout.
+    """
+    ref = run_fc7(net, x, FP32)
+    fast.prepare(net)
+    try:
+        got = run_fc7(net, x, fast)
+    finally:
+        net.to(memory_format=torch.contiguous_format)
+    per = (got - ref).norm(dim=1) / ref.norm(dim=1).clamp_min(1e-12)
+    return {
+        "rel_l2": float((got - ref).norm() / ref.norm().clamp_min(1e-12)),
+        "rel_l2_max": float(per.max()),
+        "rel_l2_median": float(per.median()),
+        "n_images": int(len(x)),
+        "precision": fast.precision,
+    }
 
 
 def load_images(paths, size: int) -> torch.Tensor:
@@ -94,13 +132,15 @@ def extract_fc7(
     batch_size: int = 16,
     cache_dir=None,
     progress: bool = False,
+    fast: FastPath = FP32,
 ) -> tuple[np.ndarray, dict]:
     """fc7 features (N, 4096) float32 of the images at ``paths``, and an info dict.
 
     With ``cache_dir`` the result is stored as ``vgg19_fc7_<key>.npy`` where the key hashes
     the image list, the weights and ``size`` (:func:`cache_key`); a second call with the
-    same inputs reads it back instead of running the network. info: ``weights``, ``size``,
-    ``cached`` (bool), ``key``.
+    same inputs reads it back instead of running the network. ``fast``: the precision and
+    layout policy the network runs on (fp32 by default). info: ``weights``, ``size``,
+    ``cached`` (bool), ``key``, ``precision``.
     """
     ((feats, info),) = extract_fc7_lists(
         [paths],
@@ -110,6 +150,7 @@ def extract_fc7(
         batch_size=batch_size,
         cache_dir=cache_dir,
         progress=progress,
+        fast=fast,
     )
     return feats, info
 
@@ -123,6 +164,7 @@ def extract_fc7_lists(
     batch_size: int = 16,
     cache_dir=None,
     progress: bool = False,
+    fast: FastPath = FP32,
 ) -> list:
     """:func:`extract_fc7` for several image lists: ``[(feats, info), ...]`` in order.
 
@@ -131,12 +173,18 @@ def extract_fc7_lists(
     """
     from tqdm.auto import tqdm
 
-    wid = weights_id(weights_path, seed)
+    wid = weights_id(weights_path, seed, fast)
     out, todo = [], []
     for paths in lists:
         paths = [Path(p) for p in paths]
         key = cache_key(paths, wid, size)
-        info = {"weights": wid, "size": size, "key": key, "cached": False}
+        info = {
+            "weights": wid,
+            "size": size,
+            "key": key,
+            "cached": False,
+            "precision": fast.precision,
+        }
         file = Path(cache_dir) / f"vgg19_fc7_{key}.npy" if cache_dir is not None else None
         feats = np.load(file) if file is not None and file.exists() else None
         if feats is not None and feats.shape == (len(paths), 4096):
@@ -146,18 +194,55 @@ def extract_fc7_lists(
             todo.append((len(out), paths, file))
         out.append([feats, info])
     if todo:
-        net = VGG19FC7(weights_path, seed)
+        net = fast.prepare(VGG19FC7(weights_path, seed))
         bar = tqdm(total=sum(len(p) for _, p, _ in todo), desc="VGG19 fc7", disable=not progress)
         for j, paths, file in todo:
             feats = np.empty((len(paths), 4096), np.float32)
-            with torch.inference_mode():
-                for i in range(0, len(paths), batch_size):
-                    feats[i : i + batch_size] = net(
-                        load_images(paths[i : i + batch_size], size)
-                    ).numpy()
-                    bar.update(len(paths[i : i + batch_size]))
+            for i in range(0, len(paths), batch_size):
+                x = load_images(paths[i : i + batch_size], size)
+                feats[i : i + batch_size] = run_fc7(net, x, fast).numpy()
+                bar.update(len(x))
             if file is not None:
                 save_with(file, lambda p, f=feats: np.save(p, f))
             out[j][0] = feats
         bar.close()
     return [tuple(o) for o in out]
+
+
+def choose_fast_path(
+    paths,
+    *,
+    size: int,
+    weights_path=None,
+    seed: int = 0,
+    precision: str = "auto",
+    tolerance: float = 0.01,
+    device: str = "cpu",
+) -> tuple[FastPath, dict]:
+    """The precision fc7 is extracted at, and the evidence for it.
+
+    ``precision="auto"``: the fast path of :func:`perceptlab.accel.resolve` (bf16 on a CPU
+    with AMX / AVX-512 BF16), kept only when the largest per-image relative L2 distance
+    of fc7 from fp32 on the images ``paths`` (a small sample) is within ``tolerance``;
+    otherwise fp32. "fp32" / "bf16" are taken as asked (bf16's parity still measured).
+    Returns (FastPath, info) with info = :func:`fc7_parity`'s dict (or the reason when
+    nothing was measured) plus ``chosen`` and ``reason``.
+    """
+    net = VGG19FC7(weights_path, seed)
+    fast = accel_resolve(precision, device=device, model=net)
+    if fast.precision == "fp32":
+        return fast, {"chosen": "fp32", "reason": fast.reason}
+    info = fc7_parity(net, load_images(list(paths), size), fast)
+    if precision == "auto" and info["rel_l2_max"] > tolerance:
+        info.update(
+            chosen="fp32",
+            reason=f"bf16 fc7 off fp32 by {info['rel_l2_max']:.2%} > "
+            f"{tolerance:.0%} on {info['n_images']} images",
+        )
+        return FP32, info
+    info.update(
+        chosen=fast.precision,
+        reason=f"{fast.reason}; fc7 within "
+        f"{info['rel_l2_max']:.2%} of fp32 (tolerance {tolerance:.0%})",
+    )
+    return fast, info

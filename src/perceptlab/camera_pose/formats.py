@@ -30,6 +30,9 @@ from perceptlab.io import write_text
 
 CAMBRIDGE_HEADER = ("Visual Landmark Dataset V1", "ImageFile, Camera Position [X Y Z W P Q R]", "")
 PANOPTIC_FIELDS = ("name", "panel", "node", "K", "distCoef", "R", "t")
+# six printed decimals put a unit quaternion's norm within about 2e-6 of 1; beyond this
+# the row's quaternion was not unit length in the release
+QUAT_NORM_TOLERANCE = 1e-4
 
 
 class FormatError(ValueError):
@@ -41,7 +44,9 @@ class CambridgeSplit:
     """One ``dataset_<split>.txt``: N image paths (relative to ``root``) and their poses.
 
     ``xyz`` (N, 3) camera centres in metres; ``wpqr`` (N, 4) unit quaternions, w first,
-    sign canonical (w >= 0), of the world-to-camera rotation.
+    sign canonical (w >= 0), of the world-to-camera rotation. ``n_renormalised``: how many
+    rows of the file held a quaternion whose norm is off 1 by more than
+    ``QUAT_NORM_TOLERANCE`` (some releases have them; they are normalised, not rejected).
     """
 
     root: Path
@@ -49,6 +54,7 @@ class CambridgeSplit:
     images: list[str]
     xyz: np.ndarray
     wpqr: np.ndarray
+    n_renormalised: int = 0
 
     def __len__(self) -> int:
         return len(self.images)
@@ -66,7 +72,8 @@ def read_cambridge(path, check_images: bool = True) -> CambridgeSplit:
 
     Rejected: a header other than the three lines above (line 3 may hold anything blank),
     a row with other than 8 columns, a non-numeric or non-finite value, a zero quaternion,
-    and (with ``check_images``) an image file that does not exist.
+    and (with ``check_images``) an image file that does not exist. A quaternion that is not
+    unit length is normalised and counted in ``n_renormalised``.
     """
     path = Path(path)
     if not path.is_file():
@@ -104,7 +111,10 @@ def read_cambridge(path, check_images: bool = True) -> CambridgeSplit:
         raise FormatError(f"{path}:{len(lines)}: no pose rows")
     arr = np.stack(rows)
     split = path.stem.removeprefix("dataset_")
-    return CambridgeSplit(path.parent, split, images, arr[:, :3], quat_canonical(arr[:, 3:]))
+    off = np.abs(np.linalg.norm(arr[:, 3:], axis=1) - 1.0) > QUAT_NORM_TOLERANCE
+    return CambridgeSplit(
+        path.parent, split, images, arr[:, :3], quat_canonical(arr[:, 3:]), int(off.sum())
+    )
 
 
 def write_cambridge(path, images, xyz, wpqr) -> Path:

@@ -1,11 +1,41 @@
-"""Tables 1 and 2 of paper 004 rebuilt from :func:`pipeline.run_set` results, and the
-paper's claims checked on them."""
+"""Paper 004's printed numbers, Tables 1 and 2 rebuilt from :func:`pipeline.run_set`
+results, the yardsticks, and the paper's claims judged with a skill check and the spread
+over seeds."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from perceptlab.camera_pose.experiment import DOMAINS, PAPER_TABLE1, PAPER_TABLE2
+from perceptlab.camera_pose.experiment import DOMAINS
+
+PAPER_TRAIN, PAPER_TEST_PER_DOMAIN = 2000, 578
+PAPER_TABLE1 = {  # minimum average RMSE of the combined-domain single model, Table 1
+    "set1": {
+        "tanh+linear/4": 0.616,
+        "tanh+linear/2": 0.655,
+        "tanh+relu+linear/4": 0.474,
+        "tanh+relu+linear/2": 0.602,
+    },
+    "set2": {
+        "tanh+linear/4": 0.675,
+        "tanh+linear/2": 0.548,
+        "tanh+relu+linear/4": 0.551,
+        "tanh+relu+linear/2": 0.697,
+    },
+    "set3": {
+        "tanh+linear/4": 0.620,
+        "tanh+linear/2": 0.684,
+        "tanh+relu+linear/4": 0.495,
+        "tanh+relu+linear/2": 0.548,
+    },
+}
+PAPER_TABLE2 = {  # Table 2: combined-domain single model, ensemble Method A, Method B
+    "set1": (0.474, 0.495, 0.131),
+    "set2": (0.548, 0.391, 0.137),
+    "set3": (0.495, 0.686, 0.112),
+}
+PAPER_REFERENCE_33 = 2.501  # Table 2, [33], set 1
+PAPER_BEST_METHOD_B = 0.112012266  # section 3.3, Set 3
 
 MODELS = ("single", "ensemble_a", "ensemble_b")
 MODEL_NAMES = {
@@ -24,8 +54,9 @@ def set_metrics(res: dict) -> dict:
         "single_model_rmse": res["single"]["score"]["rmse"],
         "ensemble_a_rmse": res["ensemble_a"]["score"]["rmse"],
         "ensemble_b_rmse": res["ensemble_b"]["score"]["rmse"],
-        "mean_baseline_rmse": res["baselines"]["mean"],
-        "ridge_baseline_rmse": res["baselines"]["ridge"],
+        "mean_baseline_rmse": res["baselines"]["mean"]["rmse"],
+        "domain_mean_baseline_rmse": res["baselines"]["domain_mean"]["rmse"],
+        "ridge_baseline_rmse": res["baselines"]["ridge"]["rmse"],
         "best_model": res["best_model"],
         "n_train": res["n_train"],
         "n_val": res["n_val"],
@@ -48,6 +79,10 @@ def set_metrics(res: dict) -> dict:
         for m in MODELS
     }
     out["physical_rmse"] = {m: res[m]["score"]["physical"] for m in MODELS}
+    out["yardsticks"] = {
+        b: {k: res["baselines"][b][k] for k in ("rmse", "physical", "domains")} for b in YARDSTICKS
+    }
+    out["best_epochs"] = {m: res[m]["epochs"] for m in MODELS}
     return out
 
 
@@ -95,49 +130,196 @@ def table2_rows(results: dict, note: str) -> list[dict]:
     return rows
 
 
-def check_claims(results: dict) -> list[dict]:
-    """The paper's three claims of section 3.3 tested on our results."""
-    r = {s: {m: results[s][m]["score"]["rmse"] for m in MODELS} for s in results}
-    sets = list(r)
-    b_vs_single = [r[s]["ensemble_b"] < r[s]["single"] for s in sets]
-    b_vs_a = [r[s]["ensemble_b"] < r[s]["ensemble_a"] for s in sets]
-    claims = [
-        {
-            "claim": "Method B beats the combined-domain single model on every set",
-            "reproduced": bool(all(b_vs_single)),
-            "evidence": "; ".join(
-                f"{s}: B {r[s]['ensemble_b']:.3f} vs single {r[s]['single']:.3f}" for s in sets
-            ),
-        },
-        {
-            "claim": "Method B beats Method A on every set",
-            "reproduced": bool(all(b_vs_a)),
-            "evidence": "; ".join(
-                f"{s}: B {r[s]['ensemble_b']:.3f} vs A {r[s]['ensemble_a']:.3f}" for s in sets
-            ),
-        },
+SKILL_MIN = 0.10  # a model "has skill" when its Eq. 1 RMSE is >= 10 % below the mean's
+MIN_SEEDS = 3
+YARDSTICKS = {
+    "mean": "pooled training mean",
+    "domain_mean": "each domain's own training mean",
+    "ridge": "ridge on the LSA vectors",
+}
+
+
+def skill(rmse: float, mean_rmse: float) -> float:
+    """1 - RMSE / RMSE of the training-mean predictor: 0 = no better than the mean."""
+    return 1.0 - float(rmse) / float(mean_rmse)
+
+
+def compare(a, b, mean, names=("A", "B")) -> dict:
+    """Is model A better (lower Eq. 1 RMSE) than model B, beyond the noise of seeds?
+
+    ``a``, ``b``, ``mean``: per-seed RMSEs of A, B and of the mean yardstick (same order of
+    seeds). Verdict: "not testable" with fewer than :data:`MIN_SEEDS` seeds, when either
+    model's skill over the mean (on the seed means) is below :data:`SKILL_MIN`, or when
+    the gap |mean(B) - mean(A)| does not exceed the spread (the larger of the two seed
+    ranges, max - min); otherwise "reproduced" when A is lower, "not reproduced" when not.
+    ``margin`` = mean(B) - mean(A) (positive when A wins).
+    """
+    a, b, mean = (np.asarray(v, float) for v in (a, b, mean))
+    if not (len(a) == len(b) == len(mean)):
+        raise ValueError(f"per-seed lists differ in length: {len(a)}, {len(b)}, {len(mean)}")
+    sk = {names[0]: skill(a.mean(), mean.mean()), names[1]: skill(b.mean(), mean.mean())}
+    margin = float(b.mean() - a.mean())
+    spread = float(max(np.ptp(a), np.ptp(b))) if len(a) else float("nan")
+    out = {"margin": margin, "spread": spread, "skill": sk, "n_seeds": int(len(a))}
+    weak = [n for n, v in sk.items() if not v >= SKILL_MIN - 1e-9]  # 1e-9: float rounding
+    if len(a) < MIN_SEEDS:
+        why = f"{len(a)} seed(s), at least {MIN_SEEDS} needed"
+    elif weak:
+        why = " and ".join(f"{n} beats the mean by only {sk[n]:.0%}" for n in weak)
+        why += f" (< {SKILL_MIN:.0%})"
+    elif abs(margin) <= spread:
+        why = f"gap {margin:+.3f} within the seed spread {spread:.3f}"
+    else:
+        why = None
+    out["verdict"] = "not testable" if why else ("reproduced" if margin > 0 else "not reproduced")
+    out["reason"] = why or ""
+    return out
+
+
+def _combine(per_set: dict) -> tuple[bool | None, str]:
+    """Reproduced on every set -> True; a testable set against the claim -> False; else
+    None (not testable), with the verdict word."""
+    verdicts = [v["verdict"] for v in per_set.values()]
+    if "not reproduced" in verdicts:
+        return False, "not reproduced"
+    if all(v == "reproduced" for v in verdicts):
+        return True, "reproduced"
+    return None, "not testable"
+
+
+def _rmse(runs, model) -> list[float]:
+    return [
+        r[model]["score"]["rmse"] if model in r else r["baselines"][model]["rmse"] for r in runs
     ]
-    if {"set1", "set2", "set3"} <= set(r):
-        worst = max(r["set2"]["ensemble_b"], r["set3"]["ensemble_b"]) / r["set1"]["ensemble_b"]
-        worst_single = max(r["set2"]["single"], r["set3"]["single"]) / r["set1"]["single"]
-        # a model as poor as the training mean is "stable" for free: ask for skill as well
-        skill = [r[s]["ensemble_b"] < results[s]["baselines"]["mean"] for s in sets]
-        claims.append(
-            {
-                "claim": "the ensemble keeps its accuracy when the domains are imbalanced "
-                f"(Method B's worst of Sets 2/3 within {IMBALANCE_TOLERANCE:.2f}x of Set 1, "
-                "and better than the training-mean predictor on every set)",
-                "reproduced": bool(worst <= IMBALANCE_TOLERANCE and all(skill)),
-                "evidence": f"Method B worst/Set 1 = {worst:.2f} (paper 0.137/0.131 = 1.05); "
-                f"single model {worst_single:.2f} (paper 0.548/0.474 = 1.16); "
-                "B vs mean predictor: "
-                + ", ".join(
-                    f"{s} {r[s]['ensemble_b']:.3f}/{results[s]['baselines']['mean']:.3f}"
-                    for s in sets
-                ),
-            }
-        )
+
+
+def _compare_claim(claim, runs_by_set, a, b) -> dict:
+    per_set = {
+        s: compare(_rmse(runs, a), _rmse(runs, b), _rmse(runs, "mean"), (a, b))
+        for s, runs in runs_by_set.items()
+    }
+    reproduced, verdict = _combine(per_set)
+    evidence = "; ".join(
+        f"{s}: {a} {np.mean(_rmse(runs_by_set[s], a)):.3f} vs {b} "
+        f"{np.mean(_rmse(runs_by_set[s], b)):.3f}, margin {v['margin']:+.3f}, spread "
+        f"{v['spread']:.3f}, skill {v['skill'][a]:.0%}/{v['skill'][b]:.0%}"
+        + (f" -> not testable: {v['reason']}" if v["verdict"] == "not testable" else "")
+        for s, v in per_set.items()
+    )
+    return {
+        "claim": claim,
+        "reproduced": reproduced,
+        "verdict": verdict,
+        "evidence": evidence,
+        "per_set": per_set,
+        "margin": min(v["margin"] for v in per_set.values()),
+        "spread": max(v["spread"] for v in per_set.values()),
+    }
+
+
+def imbalance_claim(runs_by_set: dict, model: str = "ensemble_b") -> dict:
+    """The ensemble keeps its accuracy when the domains are imbalanced: per seed, the worse
+    of Sets 2 and 3 over Set 1 is within :data:`IMBALANCE_TOLERANCE`. Reproduced when
+    every seed's ratio is, not reproduced when no seed's is, not testable when the seeds
+    disagree, with fewer than :data:`MIN_SEEDS` seeds, or when the model does not beat the
+    mean by :data:`SKILL_MIN` on every set."""
+    r = {s: np.asarray(_rmse(runs_by_set[s], model)) for s in ("set1", "set2", "set3")}
+    mu = {s: np.asarray(_rmse(runs_by_set[s], "mean")) for s in r}
+    ratio = np.maximum(r["set2"], r["set3"]) / r["set1"]
+    sk = {s: skill(r[s].mean(), mu[s].mean()) for s in r}
+    claim = (
+        f"the ensemble (Method B) keeps its accuracy when the domains are imbalanced (worse "
+        f"of Sets 2/3 within {IMBALANCE_TOLERANCE:.2f}x of Set 1)"
+    )
+    if len(ratio) < MIN_SEEDS:
+        why = f"{len(ratio)} seed(s), at least {MIN_SEEDS} needed"
+    elif min(sk.values()) < SKILL_MIN - 1e-9:
+        why = "Method B beats the mean by only " + ", ".join(f"{s} {v:.0%}" for s, v in sk.items())
+    elif np.all(ratio <= IMBALANCE_TOLERANCE) or np.all(ratio > IMBALANCE_TOLERANCE):
+        why = None
+    else:
+        why = f"the seeds disagree (ratios {np.round(ratio, 2).tolist()})"
+    ok = bool(np.all(ratio <= IMBALANCE_TOLERANCE))
+    verdict = "not testable" if why else ("reproduced" if ok else "not reproduced")
+    return {
+        "claim": claim,
+        "reproduced": None if why else ok,
+        "verdict": verdict,
+        "evidence": f"worst/Set 1 per seed {np.round(ratio, 3).tolist()} (paper 0.137/0.131 = "
+        f"1.05); skill over the mean "
+        + ", ".join(f"{s} {v:.0%}" for s, v in sk.items())
+        + (f" -> not testable: {why}" if why else ""),
+        "margin": float(IMBALANCE_TOLERANCE - ratio.max()),
+        "spread": float(np.ptp(ratio)),
+    }
+
+
+def check_claims(runs_by_set: dict) -> list[dict]:
+    """The paper's claims of section 3.3 on ``{set: [run_set result per seed]}``.
+
+    Each claim: ``claim``, ``reproduced`` (True / False / None = not testable), ``verdict``,
+    ``evidence``, ``margin``, ``spread``; see :func:`compare` and :func:`imbalance_claim`.
+    """
+    claims = [
+        _compare_claim(
+            "Method B beats the combined-domain single model on every set",
+            runs_by_set,
+            "ensemble_b",
+            "single",
+        ),
+        _compare_claim(
+            "Method B beats Method A on every set", runs_by_set, "ensemble_b", "ensemble_a"
+        ),
+    ]
+    if {"set1", "set2", "set3"} <= set(runs_by_set):
+        claims.append(imbalance_claim(runs_by_set))
     return claims
+
+
+def yardstick_rows(runs_by_set: dict) -> list[dict]:
+    """Every model and yardstick of each set: Eq. 1 (mean +- range over seeds) and the
+    median indoor / outdoor position (m) and orientation (deg) errors of seed 0."""
+    rows = []
+    for s, runs in runs_by_set.items():
+        for key in (*YARDSTICKS, *MODELS):
+            name = YARDSTICKS.get(key) or MODEL_NAMES[key]
+            v = np.array(_rmse(runs, key))
+            sc = runs[0]["baselines"][key] if key in YARDSTICKS else runs[0][key]["score"]
+            d = sc["domains"]
+            rows.append(
+                {
+                    "set": s,
+                    "model": name,
+                    "Eq. 1": float(v.mean()),
+                    "seed range": float(np.ptp(v)),
+                    "indoor m": d["indoor"]["median_translation_error_m"],
+                    "indoor deg": d["indoor"]["median_rotation_error_deg"],
+                    "outdoor m": d["outdoor"]["median_translation_error_m"],
+                    "outdoor deg": d["outdoor"]["median_rotation_error_deg"],
+                }
+            )
+    return rows
+
+
+def versus_ridge(runs_by_set: dict) -> list[dict]:
+    """Each CNN of seed 0 against its set's ridge yardstick: Eq. 1 and the four medians;
+    ``beats_ridge`` is True when it is at least as good on all five."""
+    out = []
+    keys = [
+        ("indoor", "median_translation_error_m"),
+        ("indoor", "median_rotation_error_deg"),
+        ("outdoor", "median_translation_error_m"),
+        ("outdoor", "median_rotation_error_deg"),
+    ]
+    for s, runs in runs_by_set.items():
+        ridge = runs[0]["baselines"]["ridge"]
+        for m in MODELS:
+            sc = runs[0][m]["score"]
+            ok = [sc["rmse"] <= ridge["rmse"]] + [
+                sc["domains"][d][k] <= ridge["domains"][d][k] for d, k in keys
+            ]
+            out.append({"set": s, "model": m, "beats_ridge": all(ok), "on": ok})
+    return out
 
 
 def errors_by_location(res: dict, model: str, locations) -> dict:

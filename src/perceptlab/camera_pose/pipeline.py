@@ -30,7 +30,7 @@ from perceptlab.camera_pose.models import (
     DomainSpecificAgent,
     arrange_method_a,
     arrange_method_b,
-    grid_shape,
+    input_grid,
 )
 
 
@@ -69,41 +69,32 @@ def run_set(
     progress: bool = False,
     threads: int | None = 1,
     stacking: str = "in_sample",
+    layout: str = "grid",
+    pooling: str = "max",
+    agent_configs: dict | None = None,
 ) -> dict:
     """Train and score every model of one training set.
 
     F_* (N, 4096) fc7 features, y_* (N, 7) physical pose targets, d_* (N,) domain labels
     ('indoor'/'outdoor'), loc_te (N_test,) location labels. ``combined_sweep`` /
     ``agent_sweep``: lists of keyword dicts for CombinedDomainModel / DomainSpecificAgent;
-    ``train_cfg``: epochs, batch_size, optimizer. ``stacking``: ``"in_sample"`` (the paper's
-    reading: agents and relationship agent learn from the same images, so the relationship
-    agent sees the agents' over-confident training-set outputs) or ``"holdout"`` (each
-    domain's training images are halved: the agents learn from one half, the relationship
-    agent from the agents' outputs on the other half). Returns LSA, per-config and per-model
-    scores (see :func:`experiment.score`) and the best model's name.
+    ``train_cfg``: epochs, batch_size, optimizer and optionally lr, weight_decay,
+    input_noise (see :func:`experiment.train_regressor`). ``layout`` ("grid" | "row") and
+    ``pooling`` ("max" | "none"): how every network reads its input (see
+    :mod:`.models`). ``stacking``: ``"in_sample"`` (the paper's reading: agents and
+    relationship agent learn from the same images, so the relationship agent sees the
+    agents' over-confident training-set outputs) or ``"holdout"`` (each domain's training
+    images are halved: the agents learn from one half, the relationship agent from the
+    agents' outputs on the other half). ``agent_configs``: one agent configuration per
+    domain instead of ``agent_sweep``. ``seed`` sets the validation part, the initial
+    weights, the batch order and the input noise. Returns LSA, per-config and per-model
+    scores (see :func:`experiment.score`), the yardsticks, the training curves of the
+    chosen models (``curves``) and the best model's name.
     """
+    kw = dict(locals())
+    del kw["threads"]
     with torch_threads(threads):
-        return _run_set(
-            name,
-            F_tr,
-            y_tr,
-            d_tr,
-            F_te,
-            y_te,
-            d_te,
-            loc_te,
-            n_components,
-            combined_sweep,
-            agent_sweep,
-            relation_cfg,
-            train_cfg,
-            seed,
-            val_frac,
-            checkpoint_root,
-            data_tag,
-            progress,
-            stacking,
-        )
+        return _run_set(**kw)
 
 
 def _run_set(
@@ -115,6 +106,7 @@ def _run_set(
     y_te,
     d_te,
     loc_te,
+    *,
     n_components,
     combined_sweep,
     agent_sweep,
@@ -126,6 +118,9 @@ def _run_set(
     data_tag,
     progress,
     stacking,
+    layout,
+    pooling,
+    agent_configs,
 ):
     if stacking not in ("in_sample", "holdout"):
         raise ValueError(f"stacking must be 'in_sample' or 'holdout', got {stacking!r}")
@@ -134,11 +129,11 @@ def _run_set(
     val = split_validation(d_tr, val_frac, rng)
     fit_ = ~val
     lsa = LSA(n_components).fit(F_tr[fit_])
-    grid = grid_shape(n_components)
+    grid = input_grid(n_components, layout)
     X_fit, X_val, X_te = (lsa.transform(F) for F in (F_tr[fit_], F_tr[val], F_te))
     scaler = TargetScaler().fit(y_tr[fit_])
     s_fit, s_val, s_te = (scaler.transform(y) for y in (y_tr[fit_], y_tr[val], y_te))
-    tag = dict(set=name, data=data_tag, k=n_components, **train_cfg)
+    tag = dict(set=name, data=data_tag, k=n_components, layout=layout, **train_cfg)
     # rows of the fit part the agents learn from; the relationship agent learns from `rel`
     if stacking == "holdout":
         agent_rows = split_validation(d_tr[fit_], 0.5, np.random.default_rng(seed + 7))
@@ -149,6 +144,7 @@ def _run_set(
 
     def train(model_cls, args, X, y, Xv, yv, label, cfg):
         torch.manual_seed(seed)  # the initial weights depend on the seed only
+        cfg = {"pooling": pooling, **cfg}
         model = model_cls(*args, **cfg)
         cdir = ckpt(checkpoint_root, name, f"{label}_{config_tag(**tag, label=label, **cfg)}")
         return train_regressor(
@@ -173,15 +169,23 @@ def _run_set(
         "n_train": int(len(y_tr)),
         "n_val": int(val.sum()),
         "stacking": stacking,
+        "seed": seed,
         "combined": [],
         "agents": {},
+        "curves": {},
     }
-    # --- yardsticks, not in the paper: the training mean (RMSE near 1 on standardised targets)
-    # and a ridge regression on the same LSA vectors (a linear read-out of the features)
+    # --- yardsticks, not in the paper: the pooled training mean (RMSE near 1 on
+    # standardised targets), each domain's own training mean (a constant that knows the
+    # domain: what a combined model must beat indoors), and a ridge regression on the
+    # same LSA vectors (a linear read-out of the features)
     ridge = RidgeCV(alphas=np.logspace(-2, 4, 13)).fit(X_fit, s_fit)
+    dom_mean = np.zeros_like(s_te)
+    for dom in DOMAINS:
+        dom_mean[d_te == dom] = s_fit[d_tr[fit_] == dom].mean(0)
     res["baselines"] = {
-        "mean": scored(np.zeros_like(s_te))["rmse"],
-        "ridge": scored(ridge.predict(X_te).astype(np.float32))["rmse"],
+        "mean": scored(np.zeros_like(s_te)),
+        "domain_mean": scored(dom_mean),
+        "ridge": scored(ridge.predict(X_te).astype(np.float32)),
     }
     # --- combined-domain single model (section 2.1.1), one run per configuration
     best_val = np.inf
@@ -190,20 +194,23 @@ def _run_set(
         entry = {
             "config": cfg,
             "name": config_name(cfg),
-            "val_rmse": r.history[r.best_epoch]["val_rmse"],
+            "val_rmse": r.val_rmse,
             "best_epoch": r.best_epoch,
+            "epochs": {"rotation": r.rotation_epoch, "translation": r.translation_epoch},
+            "history": r.history,
             "score": scored(predict(r.model, X_te)),
         }
         res["combined"].append(entry)
         if entry["val_rmse"] < best_val:
             best_val, res["single"] = entry["val_rmse"], entry
+    res["curves"]["single"] = res["single"]["history"]
     # --- domain-specific agents (section 2.1.2), each on its own domain only
     agents = {}
     for dom in DOMAINS:
         m_fit, m_val = (d_tr[fit_] == dom) & agent_rows, d_tr[val] == dom
         dscale = TargetScaler().fit(y_tr[fit_][m_fit])
         best = None
-        for cfg in agent_sweep:
+        for cfg in agent_sweep if agent_configs is None else [agent_configs[dom]]:
             r = train(
                 DomainSpecificAgent,
                 (grid,),
@@ -214,11 +221,19 @@ def _run_set(
                 f"agent_{dom}",
                 cfg,
             )
-            v = r.history[r.best_epoch]["val_rmse"]
-            if best is None or v < best[0]:
-                best = (v, r.model, cfg)
+            if best is None or r.val_rmse < best[0]:
+                best = (r.val_rmse, r.model, cfg, r)
         agents[dom] = best[1]
-        res["agents"][dom] = {"config": best[2], "name": config_name(best[2]), "val_rmse": best[0]}
+        res["agents"][dom] = {
+            "config": best[2],
+            "name": config_name(best[2]),
+            "val_rmse": best[0],
+            "epochs": {
+                "rotation": best[3].rotation_epoch,
+                "translation": best[3].translation_epoch,
+            },
+        }
+        res["curves"][f"agent_{dom}"] = best[3].history
     # --- domain-relationship agent on Methods A and B
     feats = {
         k: [_agent_features(agents[d], X) for d in DOMAINS]
@@ -241,10 +256,12 @@ def _run_set(
             relation_cfg,
         )
         res[method] = {
-            "val_rmse": r.history[r.best_epoch]["val_rmse"],
+            "val_rmse": r.val_rmse,
             "best_epoch": r.best_epoch,
+            "epochs": {"rotation": r.rotation_epoch, "translation": r.translation_epoch},
             "score": scored(predict(r.model, A_te)),
         }
+        res["curves"][method] = r.history
     vals = {
         "single": res["single"]["val_rmse"],
         "ensemble_a": res["ensemble_a"]["val_rmse"],
@@ -252,3 +269,24 @@ def _run_set(
     }
     res["best_model"] = min(vals, key=vals.get)
     return res
+
+
+def run_seeds(name, *args, seeds: int, combined_sweep, agent_sweep, seed: int = 0, **kw):
+    """:func:`run_set` for ``seeds`` training seeds (seed, seed + 1, ...): the first runs
+    the sweeps and picks the configurations on validation, the others retrain only the
+    chosen combined-model and agent configurations with their own seed (initial weights,
+    batch order, input noise; the data, the sets and the validation part stay the same).
+    Returns the list of results, the sweeping run first."""
+    first = run_set(
+        name, *args, combined_sweep=combined_sweep, agent_sweep=agent_sweep, seed=seed, **kw
+    )
+    runs = [first]
+    chosen = [first["single"]["config"]]
+    agents = {d: first["agents"][d]["config"] for d in DOMAINS}
+    for s in range(seed + 1, seed + seeds):
+        # one agent configuration per domain: pass both and keep each domain's own
+        r = run_set(
+            name, *args, combined_sweep=chosen, agent_sweep=None, seed=s, agent_configs=agents, **kw
+        )
+        runs.append(r)
+    return runs

@@ -84,7 +84,7 @@ def rmse_by_set(results: dict, paper: dict):
         if "baselines" in results[s]:
             b = results[s]["baselines"]
             ax.hlines(
-                b["mean"],
+                b["mean"]["rmse"],
                 i - 0.45,
                 i + 0.45,
                 colors="k",
@@ -93,7 +93,7 @@ def rmse_by_set(results: dict, paper: dict):
                 label="training-mean predictor" if i == 0 else None,
             )
             ax.hlines(
-                b["ridge"],
+                b["ridge"]["rmse"],
                 i - 0.45,
                 i + 0.45,
                 colors="0.4",
@@ -128,6 +128,30 @@ def cumulative_errors(by_location: dict, title: str = ""):
         ax.set_ylabel("fraction of test images")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def training_curves(curves: dict, yardsticks: dict | None = None, title: str = ""):
+    """Per model: training loss (rotation + translation MSE on standardised targets) and
+    validation Eq. 1 RMSE against the epoch; ``curves``: label -> fit history,
+    ``yardsticks``: label -> a validation-free horizontal reference (e.g. the test RMSE of
+    the mean predictor, 1 on standardised targets)."""
+    fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.3))
+    for j, (label, hist) in enumerate(curves.items()):
+        ep = np.arange(len(hist))
+        axes[0].plot(ep, [h["train_loss"] / 2 for h in hist], color=f"C{j}", label=label)
+        axes[1].plot(ep, [h["val_rmse"] for h in hist], color=f"C{j}", label=label)
+    for k, (label, v) in enumerate((yardsticks or {}).items()):
+        for ax in axes:
+            ax.axhline(v, color="k", ls=("--", ":", "-.")[k % 3], lw=1, label=label)
+    axes[0].set_ylabel("training loss / 2 (mean of the two MSEs)")
+    axes[1].set_ylabel("validation Eq. 1 RMSE")
+    for ax in axes:
+        ax.set_xlabel("epoch")
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=6)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return fig
