@@ -36,6 +36,13 @@ def test_nb03_metrics(notebook_metrics):
         )
     assert x["set2"]["n_train"] == x["set1"]["n_train"] == 20
     claims = {c["claim"]: c for c in m["claims"]}
-    assert len(claims) == 3 and all(isinstance(c["reproduced"], bool) for c in claims.values())
+    assert len(claims) == 3 and all(c["reproduced"] in (True, False, None) for c in claims.values())
+    assert all(
+        c["verdict"] in ("reproduced", "not reproduced", "not testable") for c in claims.values()
+    )
+    assert all("margin" in c and "spread" in c for c in claims.values())
+    assert x["fc7_precision"] in ("fp32", "bf16") and x["seeds"] == 3
+    assert all(len(v) == 3 for v in x["seed_rmse"]["set1"].values())
+    assert x["pretrained"]["kind"] == x["vgg19_weights"]
     papers = [row["paper"] for row in m["table"] if row["quantity"].startswith("Table 2 set")]
     assert papers == [0.474, 0.495, 0.131, 0.548, 0.391, 0.137, 0.495, 0.686, 0.112]

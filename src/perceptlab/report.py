@@ -70,6 +70,14 @@ def render_section(rec: dict) -> str:
         f"runtime {rec.get('runtime_s', 0):.0f} s, commit `{rec.get('git_commit', '?')}`, "
         f"{rec.get('date', '?')}."
     )
+    random = [n for n, w in (rec.get("pretrained") or {}).items() if w.get("kind") == "random"]
+    if random:
+        lines += [
+            "",
+            f"**Made with random weights** for {', '.join(random)} (no ImageNet checkpoint in "
+            "the torch cache; `make weights` fetches them): the paper's transfer learning is "
+            "not reproduced.",
+        ]
     lines += ["", table_markdown(rec["table"])]
     claims = rec.get("claims") or []
     if claims:

@@ -315,8 +315,8 @@ def versus_ridge(runs_by_set: dict) -> list[dict]:
         ridge = runs[0]["baselines"]["ridge"]
         for m in MODELS:
             sc = runs[0][m]["score"]
-            ok = [sc["rmse"] <= ridge["rmse"]] + [
-                sc["domains"][d][k] <= ridge["domains"][d][k] for d, k in keys
+            ok = [bool(sc["rmse"] <= ridge["rmse"])] + [
+                bool(sc["domains"][d][k] <= ridge["domains"][d][k]) for d, k in keys
             ]
             out.append({"set": s, "model": m, "beats_ridge": all(ok), "on": ok})
     return out

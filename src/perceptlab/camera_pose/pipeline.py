@@ -32,6 +32,7 @@ from perceptlab.camera_pose.models import (
     arrange_method_b,
     input_grid,
 )
+from perceptlab.metrics import pose_rmse_eq1
 
 
 def _agent_features(agent, X):
@@ -133,7 +134,7 @@ def _run_set(
     X_fit, X_val, X_te = (lsa.transform(F) for F in (F_tr[fit_], F_tr[val], F_te))
     scaler = TargetScaler().fit(y_tr[fit_])
     s_fit, s_val, s_te = (scaler.transform(y) for y in (y_tr[fit_], y_tr[val], y_te))
-    tag = dict(set=name, data=data_tag, k=n_components, layout=layout, **train_cfg)
+    tag = dict(set=name, data=data_tag, k=n_components, layout=layout, seed=seed, **train_cfg)
     # rows of the fit part the agents learn from; the relationship agent learns from `rel`
     if stacking == "holdout":
         agent_rows = split_validation(d_tr[fit_], 0.5, np.random.default_rng(seed + 7))
@@ -290,3 +291,49 @@ def run_seeds(name, *args, seeds: int, combined_sweep, agent_sweep, seed: int = 
         )
         runs.append(r)
     return runs
+
+
+def compare_layouts(
+    F_tr,
+    y_tr,
+    d_tr,
+    F_te,
+    y_te,
+    *,
+    n_components,
+    config,
+    train_cfg,
+    variants,
+    seed=0,
+    val_frac=0.15,
+    threads: int | None = 1,
+) -> dict:
+    """The combined-domain model of one configuration trained once per input variant, on
+    the same LSA vectors, validation part and seed as :func:`run_set`: ``variants`` maps a
+    label to ``{"layout", "pooling"}`` and optionally train_cfg overrides. Returns label ->
+    ``{"history", "test_rmse", "val_rmse", "epochs"}``: the training curves that show what
+    keeps a network at the mean predictor."""
+    d_tr = np.asarray(d_tr)
+    val = split_validation(d_tr, val_frac, np.random.default_rng(seed))
+    lsa = LSA(n_components).fit(F_tr[~val])
+    X_fit, X_val, X_te = (lsa.transform(F) for F in (F_tr[~val], F_tr[val], F_te))
+    scaler = TargetScaler().fit(y_tr[~val])
+    s_fit, s_val, s_te = (scaler.transform(y) for y in (y_tr[~val], y_tr[val], y_te))
+    out = {}
+    with torch_threads(threads):
+        for label, v in variants.items():
+            v = dict(v)
+            grid = input_grid(n_components, v.pop("layout"))
+            torch.manual_seed(seed)
+            model = CombinedDomainModel(grid, **{**config, "pooling": v.pop("pooling")})
+            r = train_regressor(model, X_fit, s_fit, X_val, s_val, seed=seed, **{**train_cfg, **v})
+            p = predict(r.model, X_te)
+            out[label] = {
+                "history": r.history,
+                "val_rmse": r.val_rmse,
+                "test_rmse": pose_rmse_eq1(s_te[:, :4], p[:, :4], s_te[:, 4:], p[:, 4:])[
+                    "average_rmse"
+                ],
+                "epochs": {"rotation": r.rotation_epoch, "translation": r.translation_epoch},
+            }
+    return out
