@@ -29,6 +29,7 @@ MODULES = (
     "pedestrians.bench",
     "profiling.bench",
     "latency.bench",
+    "distributed_bench",
 )
 
 

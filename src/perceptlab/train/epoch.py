@@ -101,3 +101,21 @@ def evaluate_epoch(
     if clash:
         raise ValueError(f"evaluate returned keys already used by training logs: {clash}")
     return {k: float(v) for k, v in metrics.items()}
+
+
+def move_batch(batch, device: torch.device, *, pin: bool):
+    """``batch`` (tensors in dicts, tuples, lists) on ``device``.
+
+    With ``pin`` each tensor is first copied to page-locked host memory, so the copy to
+    the GPU runs asynchronously (``non_blocking``) and overlaps the work before it.
+    Other leaves pass unchanged.
+    """
+    if isinstance(batch, torch.Tensor):
+        if pin and batch.device.type == "cpu":
+            return batch.pin_memory().to(device, non_blocking=True)
+        return batch.to(device, non_blocking=pin)
+    if isinstance(batch, dict):
+        return {k: move_batch(v, device, pin=pin) for k, v in batch.items()}
+    if isinstance(batch, tuple | list):
+        return type(batch)(move_batch(v, device, pin=pin) for v in batch)
+    return batch
