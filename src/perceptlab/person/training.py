@@ -36,7 +36,9 @@ from perceptlab.person.evaluation import (
 )
 from perceptlab.person.losses import task_losses
 from perceptlab.person.models import TASKS, build_person_net
-from perceptlab.train import _load, _load_model_state, fit
+from perceptlab.train import fit
+from perceptlab.train.checkpoint import load as _load
+from perceptlab.train.checkpoint import load_model_state as _load_model_state
 from perceptlab.weighting import make_weighting, weighting_step_fn
 
 
