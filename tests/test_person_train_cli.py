@@ -4,7 +4,6 @@ grid points as independent jobs, the collect step, the export, the notebook's fi
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import pytest
@@ -13,6 +12,7 @@ import torch
 from perceptlab.person import train as cli
 from perceptlab.person.export import load_person_net
 from perceptlab.person.lr_grid import best_point, search_lr
+from perceptlab.person.realdata import real_nicr_dir
 from perceptlab.person.training import TrainConfig
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -95,9 +95,8 @@ def test_lambdas_are_eq2_weights_in_the_notebooks_format():
     assert dict(w) == {"posture": pytest.approx(0.1), "orientation": pytest.approx(0.9)}
 
 
-# <repo root>/../shared/real_data; PERCEPTLAB_REAL_DATA points elsewhere (a worktree)
-_SHARED = Path(__file__).resolve().parents[2] / "shared" / "real_data"
-REAL = Path(os.environ.get("PERCEPTLAB_REAL_DATA", _SHARED)) / "nicr"
+# <repo root>/../shared/real_data/nicr, or $PERCEPTLAB_REAL_DATA/nicr (e.g. in a worktree)
+REAL = real_nicr_dir()
 
 
 def lay_out_real_samples(dst: Path) -> Path:
@@ -131,7 +130,7 @@ def lay_out_real_samples(dst: Path) -> Path:
     return dst
 
 
-@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/real_data/nicr is absent")
+@pytest.mark.skipif(REAL is None, reason="../shared/real_data/nicr is absent")
 def test_the_command_trains_on_the_real_samples(tmp_path, capsys):
     data = lay_out_real_samples(tmp_path / "nicr")
     out = tmp_path / "out"

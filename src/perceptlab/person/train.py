@@ -215,12 +215,14 @@ def load_splits(data_dir: Path, size) -> dict:
 
 def train_point(cfg: TrainConfig, data: dict, root: Path, device: str) -> dict:
     """Train (or resume) one grid point on every process; rank 0 writes its
-    ``<key>.point.json`` as the notebook's grid search does. Returns its summary."""
+    ``<key>.point.json`` ({"val", "test", "budget"}) as the notebook's grid search does.
+    Returns its summary."""
     ctx = ddp.context()
     t0 = time.perf_counter()
     res = train_person_net(cfg, data["train"], data["valid"], checkpoint_root=root, device=device)
     wall = time.perf_counter() - t0
-    record = {"val": dict(res.val), "test": split_metrics(res, data["test"], device)}
+    record = {"val": dict(res.val), "test": split_metrics(res, data["test"], device),
+              "budget": res.budget}  # fmt: skip
     summary = {
         "point": point_key(cfg.optimizer, cfg.lr),
         "key": cfg.key(),
@@ -229,7 +231,6 @@ def train_point(cfg: TrainConfig, data: dict, root: Path, device: str) -> dict:
         **record,
         "wall_s": wall,
         "epoch_seconds": [h["seconds"] for h in res.history],
-        "budget": res.budget,  # steps, samples, seconds (a resumed run's earlier epochs too)
     }
     if ctx.is_main:
         write_json(root / f"{cfg.key()}.point.json", record)
