@@ -167,6 +167,7 @@ def train_scored_donet(
     generate: bool = True,
     fast: accel.FastPath | None = None,
     progress: bool = False,
+    max_train: int | None = None,
 ):
     """A triple-task DONet trained on the person twin in ``data_dir``; returns
     ``(model, test split, person threshold, history, fast path)``.
@@ -175,6 +176,7 @@ def train_scored_donet(
     6 frames) is generated there first. Training runs through :func:`perceptlab.train.fit`
     on ``fast`` (default ``accel.resolve("auto")``), Adam, the equal-weight sum of the
     three task losses; the threshold on person probability is the validation split's best.
+    ``max_train`` caps the training patches (a random subset drawn with ``seed``).
     """
     from perceptlab.person.batches import stack_records
     from perceptlab.person.evaluation import best_threshold, predict
@@ -188,6 +190,10 @@ def train_scored_donet(
         small = replace(FULL_CONFIG, n_identities=8, per_posture=8, n_frames=6, seed=seed)
         ensure_twin(data_dir, small, progress=progress)
     split = {s: stack_records(load_all(data_dir, s), (126, 48)) for s in ("train", "valid", "test")}
+    n = len(split["train"]["x"])
+    if max_train and n > max_train:
+        keep = torch.from_numpy(np.sort(np.random.default_rng(seed).choice(n, max_train, False)))
+        split["train"] = {k: v[keep] for k, v in split["train"].items()}
     torch.manual_seed(seed)
     model = build_person_net("donet")
     fast = fast or accel.resolve("auto", model=model)
