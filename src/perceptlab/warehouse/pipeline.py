@@ -26,7 +26,6 @@ from perceptlab.warehouse.localization import (
     train_regressor,
 )
 from perceptlab.warehouse.models import FreeSpaceNet, KeypointNet, MultiTaskNet, example_inputs
-from perceptlab.warehouse.params import TABLE3_METHODS  # noqa: F401 (re-exported)
 from perceptlab.warehouse.training import (
     free_space_metrics,
     net_fns,
