@@ -75,8 +75,8 @@ REFERENCE_DIFFERENCES = [
      "ours": "out-of-fold baseline distances (k folds by frame)",
      "reference": "hamoro: the baseline's predictions on its own training set",
      "paper": "not stated",
-     "why": "in-sample predictions are more accurate than test-time ones; the refiner "
-            "would learn to trust them too much"},
+     "why": "the refiner should learn from inputs as noisy as those it meets at test "
+            "time; in-sample predictions can be more accurate than that"},
     {"topic": "GradDrop",
      "ours": "sign dropout on the shared parameters' gradients",
      "reference": "LibMTL: on the shared representation (activations)",
