@@ -1,4 +1,5 @@
-"""Notebook 07 on profile tiny: the metrics the issue asks for, in sane ranges."""
+"""Notebook 07 on profile tiny: action-recognition accuracies, head-pose error and the
+Figure 5.7 proximity numbers in their ranges, and the table and claims."""
 
 import math
 
@@ -37,7 +38,7 @@ def test_nb07_metric_keys_and_ranges(record):
 
 def test_nb07_table_and_claims(record):
     qty = {row["quantity"] for row in record["table"]}
-    assert {"ST-GCN validation accuracy", "head pose MAE", "Figure 5.7 overall accuracy (%)"} <= qty
+    assert {"ST-GCN validation top-1", "head pose MAE", "Figure 5.7 overall accuracy (%)"} <= qty
     claims = {c["claim"][:30]: c for c in record["claims"]}
     assert any(c["reproduced"] is False and "Figure 5.7" in c["claim"] for c in claims.values())
     assert record["data"] == "stub"

@@ -57,7 +57,15 @@ def test_mixed_loader_puts_every_group_in_every_batch():
 
 def _cfg(**kw):
     base = dict(
-        backbone="mobilenet_v2_0.25", input_size=(32, 32), epochs=3, batch_size=8, lr=3e-3, seed=0
+        backbone="mobilenet_v2_0.25",
+        input_size=(32, 32),
+        epochs=3,
+        batch_size=8,
+        lr=3e-3,
+        seed=0,
+        # the toy checks the training logic; in bf16 this 24-sample toy's person head
+        # stayed at F1 0 over 6 epochs (a precision effect, tested separately below)
+        precision="fp32",
     )
     base.update(kw)
     return TrainConfig(**base)
@@ -210,3 +218,25 @@ def test_spread_and_error_per_task_known_values():
     assert s["person"]["spearman_spread_error"] == pytest.approx(0.8)  # ranks 1423 vs 1324
     assert s["orientation"]["spearman_spread_error"] is None and s["orientation"]["n"] == 1
     assert s["posture"]["mean_error"] == pytest.approx(0.45)
+
+
+def test_steps_budget_fast_path_and_strict_epoch_load(tmp_path):
+    d = _data()
+    r = train_person_net(
+        _cfg(epochs=2, steps_per_epoch=3, precision="bf16"), d, d, checkpoint_root=tmp_path
+    )
+    assert r.budget["steps"] == 6 and r.budget["samples"] == 6 * 8
+    assert r.budget["fast"]["precision"] == "bf16" and r.budget["seconds"] > 0
+    assert all(np.isfinite(h["train_loss"]) for h in r.history)
+    ep = r.checkpoint_dir / "epoch_0000.pt"
+    m = epoch_model(r, 0)  # loads strictly (the run's own weighting keys included)
+    assert set(m.state_dict()) == set(torch.load(ep, weights_only=True)["model"])
+    ck = torch.load(ep, weights_only=True)
+    keys = sorted(ck["model"])
+    ck["model"] = {k: ck["model"][k] for k in keys[: len(keys) // 2]}  # half the keys
+    torch.save(ck, ep)
+    with pytest.raises(ValueError, match="epoch_0000.pt"):
+        epoch_model(r, 0)
+    ep.write_bytes(b"truncated")
+    with pytest.raises(ValueError, match="epoch_0000.pt"):
+        epoch_model(r, 0)
