@@ -129,6 +129,19 @@ def load_images(paths, size: int) -> torch.Tensor:
     return torch.from_numpy(out.transpose(0, 3, 1, 2).copy())
 
 
+def cache_key(paths, weights: str, size: int) -> str:
+    """SHA-256 over the image list (names and contents), the weights label and the size.
+
+    A name is the path's last three parts (``vgaImgs/01_02/01_02_00000007.png``), so the
+    same images under another data folder share the cache.
+    """
+    h = hashlib.sha256(f"{weights}|{size}".encode())
+    for p in paths:
+        h.update("/".join(Path(p).parts[-3:]).encode())
+        h.update(hashlib.sha256(Path(p).read_bytes()).digest())
+    return h.hexdigest()[:20]
+
+
 def _read_cached(file, n: int) -> np.ndarray | None:
     """The cached (n, 4096) features in ``file``, or None to compute them; a file that cannot
     be read, or holds another shape or non-finite values, is deleted with a warning."""
@@ -144,19 +157,6 @@ def _read_cached(file, n: int) -> np.ndarray | None:
         discard_cache(file, exc)
         return None
     return feats
-
-
-def cache_key(paths, weights: str, size: int) -> str:
-    """SHA-256 over the image list (names and contents), the weights label and the size.
-
-    A name is the path's last three parts (``vgaImgs/01_02/01_02_00000007.png``), so the
-    same images under another data folder share the cache.
-    """
-    h = hashlib.sha256(f"{weights}|{size}".encode())
-    for p in paths:
-        h.update("/".join(Path(p).parts[-3:]).encode())
-        h.update(hashlib.sha256(Path(p).read_bytes()).digest())
-    return h.hexdigest()[:20]
 
 
 def extract_fc7(
