@@ -25,7 +25,7 @@ test: lint
 	$(BIN)/python -m pytest
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests
+	$(BIN)/ruff check src tests notebooks
 	$(BIN)/ruff format --check src tests
 
 # the quick loop: unit tests only, no notebooks (about 1.5 min on 2 cores)
