@@ -88,6 +88,9 @@ def _launch(nproc: int, threads: int, device: str, steps: int) -> dict:
 
 
 def run(quick: bool = False) -> dict:
+    """``make bench`` rows: training samples/s of a small conv net with one process on one
+    and on two threads, and two processes of one thread each under torchrun (gloo), plus
+    the two-process speed-up over the faster single-process setting."""
     steps = 3 if quick else STEPS
     single = _launch(1, 1, "cpu", steps)
     one = _launch(1, 2, "cpu", steps)

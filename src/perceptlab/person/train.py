@@ -65,6 +65,7 @@ _PER_TASK_BACKWARD = ("gradnorm", "cagrad", "graddrop", "gradvac", "pcgrad")
 
 
 def parse_args(argv=None) -> argparse.Namespace:
+    """The command line of ``python -m perceptlab.person.train`` (``--help`` lists it)."""
     p = argparse.ArgumentParser(
         prog="python -m perceptlab.person.train",
         description="Train a person network of paper 000 on NICR data (one grid point per "
@@ -298,6 +299,8 @@ def _short(d: dict) -> str:
 
 
 def main(argv=None) -> int:
+    """Train one grid point (or the whole grid, or ``--collect`` the finished points) and
+    return the exit status: 0 on success, non-zero with a message naming the bad input."""
     args = parse_args(argv)
     if args.threads is not None:
         torch.set_num_threads(max(1, args.threads))
