@@ -172,7 +172,9 @@ def test_grid_point_summary_unreadable_is_deleted_with_a_warning(tmp_path, body)
 
 def test_twin_cache_rebuilds_on_a_corrupt_stamp(tmp_path, monkeypatch):
     built = []
-    monkeypatch.setattr(generate, "write_twin", lambda out, cfg, progress=False: built.append(1))
+    monkeypatch.setattr(
+        generate, "write_twin", lambda out, cfg, progress=False, workers=1: built.append(1)
+    )
     cfg, d = generate.TwinConfig(seed=5), tmp_path / "person"
     assert generate.ensure_twin(d, cfg) and not generate.ensure_twin(d, cfg)
     (d / "twin_config.json").write_text('{"seed": 5')
