@@ -134,3 +134,24 @@ def test_orientation_convention_in_the_image():
             nose_dx[theta], nose_dz[theta] = uv[0, 0] - uv[1, 0], z[0] - z[1]
         assert nose_dz[0.0] < 0  # facing the camera: the nose is nearer than the head centre
         assert nose_dx[90.0] > 0 > nose_dx[270.0]
+
+
+def test_relative_depth_mode_keeps_the_relief_and_the_mask():
+    import numpy as np
+
+    from perceptlab.person.batches import preprocess
+
+    d = np.zeros((20, 10), np.uint16)
+    d[2:18, 2:8] = 4000
+    d[5:10, 3:7] = 3800  # 20 cm nearer (a chest)
+    m = d > 0
+    ref = preprocess(d, m, (20, 10))
+    rel = preprocess(d, m, (20, 10), "relative")
+    assert ref[3, 3] == pytest.approx(4000 / 18000) and ref[0, 0] == 0
+    assert rel[3, 3] == pytest.approx(1.0) and rel[6, 4] == pytest.approx(1.0 - 200 / 500)
+    assert rel[0, 0] == 0  # outside the mask
+    # the same body 2 m farther gives the same relative input
+    far = np.where(m, d + 2000, 0).astype(np.uint16)
+    assert np.allclose(preprocess(far, m, (20, 10), "relative"), rel)
+    with pytest.raises(ValueError, match="depth mode"):
+        preprocess(d, m, (20, 10), "metres")

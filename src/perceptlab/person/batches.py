@@ -20,14 +20,31 @@ import torch
 from perceptlab.person.formats import PatchRecord
 
 DEPTH_SCALE = 18000.0  # mm; the reference implementation's divisor
+RELATIVE_SCALE = 500.0  # mm per input unit of the "relative" mode
+DEPTH_MODES = ("reference", "relative")
 
 
-def preprocess(depth_mm: np.ndarray, mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """One patch -> (H, W) float32 network input; ``size`` is (H, W)."""
+def preprocess(
+    depth_mm: np.ndarray, mask: np.ndarray, size: tuple[int, int], mode: str = "reference"
+) -> np.ndarray:
+    """One patch -> (H, W) float32 network input; ``size`` is (H, W).
+
+    ``mode`` "reference": depth / 18000 inside the mask (the reference code; a body's
+    front-to-back relief of ~0.2 m is then ~0.01 input units on top of the distance).
+    "relative": 1 + (depth - the patch's median depth inside the mask) / 500 mm, so the
+    relief that carries orientation spans ~+-0.4 units whatever the distance (the distance
+    itself is still in the patch's size). Outside the mask (and where depth is 0) the input
+    is 0 in both modes."""
+    if mode not in DEPTH_MODES:
+        raise ValueError(f"depth mode must be one of {DEPTH_MODES}, got {mode!r}")
     h, w = size
     d = cv2.resize(depth_mm.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
     m = cv2.resize(mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
-    return np.where(m, d / DEPTH_SCALE, 0.0).astype(np.float32)
+    if mode == "reference":
+        return np.where(m, d / DEPTH_SCALE, 0.0).astype(np.float32)
+    m &= d > 0
+    med = float(np.median(d[m])) if m.any() else 0.0
+    return np.where(m, 1.0 + (d - med) / RELATIVE_SCALE, 0.0).astype(np.float32)
 
 
 def flip_orientation(theta_deg):
@@ -35,11 +52,13 @@ def flip_orientation(theta_deg):
     return np.mod(360.0 - np.asarray(theta_deg, float), 360.0)
 
 
-def stack_records(records: list[PatchRecord], size: tuple[int, int]) -> dict[str, torch.Tensor]:
+def stack_records(
+    records: list[PatchRecord], size: tuple[int, int], mode: str = "reference"
+) -> dict[str, torch.Tensor]:
     """Preprocess every record once: the whole set as tensors (see module docstring)."""
     if not records:
         raise ValueError("stack_records: no records")
-    x = np.stack([preprocess(r.depth_mm, r.mask, size) for r in records])[:, None]
+    x = np.stack([preprocess(r.depth_mm, r.mask, size, mode) for r in records])[:, None]
     return {
         "x": torch.from_numpy(x),
         "person": torch.tensor([r.is_person for r in records], dtype=torch.int64),

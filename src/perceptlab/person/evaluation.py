@@ -200,7 +200,9 @@ def uncertainty_summary(pairs: dict) -> dict[str, dict]:
 
 
 @torch.no_grad()
-def score_proposals(model, frames, proposals_per_frame, size, device="cpu") -> list[np.ndarray]:
+def score_proposals(
+    model, frames, proposals_per_frame, size, device="cpu", mode: str = "reference"
+) -> list[np.ndarray]:
     """Person probability of every proposal patch of every frame (section V-E)."""
     model.eval()
     scores = []
@@ -212,7 +214,7 @@ def score_proposals(model, frames, proposals_per_frame, size, device="cpu") -> l
         xs = []
         for p in props:
             x0, y0, x1, y1 = p.box
-            xs.append(preprocess(depth_mm[y0:y1, x0:x1], p.mask, size))
+            xs.append(preprocess(depth_mm[y0:y1, x0:x1], p.mask, size, mode))
         x = torch.from_numpy(np.stack(xs)[:, None]).to(device)
         scores.append(torch.softmax(model(x)["person"], 1)[:, 1].cpu().numpy())
     return scores

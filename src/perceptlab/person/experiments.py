@@ -38,16 +38,20 @@ from perceptlab.person.training import (
 
 
 class SplitCache:
-    """The three splits stacked once per input size: ``cache[(H, W)]['train']``."""
+    """The three splits stacked once per input size: ``cache[(H, W)]['train']``, in the
+    depth ``mode`` of :func:`~perceptlab.person.batches.preprocess`."""
 
-    def __init__(self, records: dict[str, list]):
+    def __init__(self, records: dict[str, list], mode: str = "reference"):
         self.records = records
+        self.mode = mode
         self._data: dict = {}
 
     def __getitem__(self, size):
         size = tuple(size)
         if size not in self._data:
-            self._data[size] = {s: stack_records(r, size) for s, r in self.records.items()}
+            self._data[size] = {
+                s: stack_records(r, size, self.mode) for s, r in self.records.items()
+            }
         return self._data[size]
 
 
@@ -361,14 +365,16 @@ def proposal_run(frames) -> tuple[dict | None, object]:
     return prop, fig
 
 
-def detection_runs(nets: dict, frames, prop, size, device="cpu") -> tuple[dict, dict]:
+def detection_runs(
+    nets: dict, frames, prop, size, device="cpu", mode: str = "reference"
+) -> tuple[dict, dict]:
     """Section V-E: DET curves of each named net over the frames' proposals; returns
     ({name: curve}, {name: miss rates at 0.1 and 1 FPPF})."""
     from perceptlab.person.evaluation import detection_curve, score_proposals
 
     curves, det = {}, {}
     for name, net in nets.items():
-        s = score_proposals(net, frames, prop["proposals"], size, device)
+        s = score_proposals(net, frames, prop["proposals"], size, device, mode)
         curves[name] = detection_curve(s, prop["labels"], prop["n_persons"])
         det[name] = {k: v for k, v in curves[name].items() if k.startswith("miss_rate_at")}
     return curves, det

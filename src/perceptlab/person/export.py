@@ -9,10 +9,12 @@ The file is a plain dict, written atomically with ``torch.save`` and readable wi
      "state_dict": {name: tensor}}
 
 ``config`` holds the keyword arguments of :func:`~perceptlab.person.models.build_person_net`
-plus the input size (H, W) the network was trained at; the loader rebuilds the network
-from it and loads the weights strictly (a missing, extra or misshapen tensor is an error
-naming the file). Training-only state attached to the model (the loss weighting's
-parameters under ``weighting.``) is not part of the exported network.
+plus the input size (H, W) the network was trained at and, optionally, ``depth_mode`` (the
+input preprocessing of :func:`perceptlab.person.batches.preprocess`; "reference" if
+absent); the loader rebuilds the network from it and loads the weights strictly (a
+missing, extra or misshapen tensor is an error naming the file). Training-only state
+attached to the model (the loss weighting's parameters under ``weighting.``) is not part of
+the exported network.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from typing import Any
 import torch
 
 from perceptlab.io import atomic_path
+from perceptlab.person.batches import DEPTH_MODES
 from perceptlab.person.models import INPUT_SIZES, TASKS, PersonNet, build_person_net
 from perceptlab.train.checkpoint import load as _load
 from perceptlab.train.checkpoint import load_model_state as _load_model_state
@@ -65,6 +68,8 @@ def _check_config(config, path) -> dict:
         and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)
     ):
         raise ValueError(f"{path}: input_size must be [H, W] of positive ints, got {size!r}")
+    if config.get("depth_mode", "reference") not in DEPTH_MODES:
+        raise ValueError(f"{path}: depth_mode must be one of {DEPTH_MODES}")
     if config["backbone"] == "donet" and tuple(size) != INPUT_SIZES["donet"]:
         raise ValueError(f"{path}: DONet takes {INPUT_SIZES['donet']} inputs, config says {size}")
     return config

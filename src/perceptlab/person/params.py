@@ -32,6 +32,14 @@ DECLARED = Params(
         help="processes rendering the twin (the result does not depend on it)",
     ),
     Param(
+        "depth_mode",
+        "relative",
+        kind="choice",
+        choices=("reference", "relative"),
+        help="network input: depth / 18000 (the reference code) or relative to the patch's "
+        "median depth (learns orientation ~4x faster on the twin, measured)",
+    ),
+    Param(
         "precision",
         "auto",
         kind="choice",

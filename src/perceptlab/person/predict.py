@@ -7,7 +7,8 @@ Each patch is a 16-bit depth image in mm (PGM or PNG, 0 = no return). Its mask i
 sibling ``<name>_Mask.png`` (``X_Depth.pgm`` -> ``X_Mask.png``, else ``X_Mask.png`` beside
 ``X.pgm``) when that exists and has the patch's size, otherwise every pixel with depth.
 The patch is preprocessed as in training (nearest-neighbour resize to the net's input
-size, depth / 18000, zero outside the mask) and the line printed is::
+size, the depth mode the net was trained with (its config's ``depth_mode``), zero outside
+the mask) and the line printed is::
 
     {"file": str, "person_prob": float, "posture": "standing" | "squatting" | "sitting",
      "posture_probs": {"standing": p, "squatting": p, "sitting": p}, "orientation_deg": float}
@@ -78,7 +79,8 @@ def _crop_full_frame_mask(depth_path: Path, mp: Path, full: np.ndarray, shape) -
 def predict_patches(model, config: dict, patches) -> list[dict]:
     """Network answers for ``patches`` [(name, depth_mm, mask)], as the JSON lines' dicts."""
     size = tuple(config["input_size"])
-    x = np.stack([preprocess(d, m, size) for _, d, m in patches])[:, None]
+    mode = config.get("depth_mode", "reference")  # the exported net's preprocessing
+    x = np.stack([preprocess(d, m, size, mode) for _, d, m in patches])[:, None]
     model.eval()
     out = {k: v.float() for k, v in model(torch.from_numpy(x)).items()}
     rows = []
