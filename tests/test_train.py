@@ -271,3 +271,51 @@ def test_bad_arguments_and_nonfinite_loss():
     with pytest.raises(FloatingPointError, match="epoch 0, batch 0"):
         fit(model, train, loss_fn=lambda m, b, d: m(b[0]).sum() * float("nan"), optimizer=opt,
             epochs=1, progress=False)  # fmt: skip
+
+
+# --------------------------------------------------------------------------- fast path, GPU path
+
+
+def test_fast_path_for_another_device_type_is_refused():
+    from perceptlab.accel import FastPath
+
+    model, opt, _, train, _ = setup()
+    with pytest.raises(ValueError, match="device type 'cuda'"):
+        fit(model, train, loss_fn=xent, optimizer=opt, epochs=1, progress=False,
+            fast=FastPath("fp16", device_type="cuda", reason="test"))  # fmt: skip
+
+
+def test_move_batch_keeps_the_structure():
+    from perceptlab.train.epoch import move_batch
+
+    batch = {"x": torch.ones(2, 3), "pair": (torch.zeros(2), [torch.arange(2)]), "name": "a"}
+    out = move_batch(batch, torch.device("cpu"), pin=False)
+    assert out["name"] == "a" and isinstance(out["pair"], tuple)
+    assert isinstance(out["pair"][1], list) and torch.equal(out["pair"][1][0], torch.arange(2))
+
+
+def test_without_torchrun_fit_runs_alone(monkeypatch):
+    import perceptlab.distributed as ddp
+
+    monkeypatch.delenv("WORLD_SIZE", raising=False)
+    assert ddp.init("cpu") == ddp.Context() and not ddp.context().active
+    assert ddp.backend_for("cuda:0") == "nccl" and ddp.backend_for("cpu") == "gloo"
+    assert ddp.rank_device(torch.device("cuda"), ddp.Context()) == torch.device("cuda")
+    model, opt, _, train, _ = setup()
+    with pytest.raises(ValueError, match="distributed=True needs torchrun"):
+        fit(model, train, loss_fn=xent, optimizer=opt, epochs=1, distributed=True)
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.delenv("MASTER_ADDR", raising=False)
+    with pytest.raises(ValueError, match="RANK is not set: start the processes with torchrun"):
+        ddp.init("cpu")
+
+
+def test_slice_batch_is_strided_and_needs_enough_samples():
+    from perceptlab.distributed import slice_batch
+
+    batch = {"x": torch.arange(6.0)[:, None], "y": torch.arange(6), "scalar": torch.tensor(1.0)}
+    part = slice_batch(batch, 1, 2)
+    assert part["y"].tolist() == [1, 3, 5] and part["x"].shape == (3, 1)
+    assert part["scalar"] == 1.0
+    with pytest.raises(ValueError, match="cannot be split over 8 processes"):
+        slice_batch(batch, 0, 8)

@@ -31,6 +31,9 @@ from perceptlab.io import DataError, MissingFileError, read_text, write_text
 
 CAMBRIDGE_HEADER = ("Visual Landmark Dataset V1", "ImageFile, Camera Position [X Y Z W P Q R]", "")
 PANOPTIC_FIELDS = ("name", "panel", "node", "K", "distCoef", "R", "t")
+# six printed decimals put a unit quaternion's norm within about 2e-6 of 1; beyond this
+# the row's quaternion was not unit length in the release
+QUAT_NORM_TOLERANCE = 1e-4
 
 
 class FormatError(DataError):
@@ -41,6 +44,8 @@ class FormatError(DataError):
 # A rotation must be orthonormal to this tolerance (``|R R^T - I|`` elementwise); real
 # Panoptic calibrations are within about 1e-10, a 6-digit text round trip within 1e-6.
 ROTATION_TOL = 1e-6
+# OpenCV's distortion models: k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]] (Panoptic: 5)
+DIST_COEF_SIZES = (4, 5, 8, 12, 14)
 
 
 @dataclass
@@ -48,7 +53,9 @@ class CambridgeSplit:
     """One ``dataset_<split>.txt``: N image paths (relative to ``root``) and their poses.
 
     ``xyz`` (N, 3) camera centres in metres; ``wpqr`` (N, 4) unit quaternions, w first,
-    sign canonical (w >= 0), of the world-to-camera rotation.
+    sign canonical (w >= 0), of the world-to-camera rotation. ``n_renormalised``: how many
+    rows of the file held a quaternion whose norm is off 1 by more than
+    ``QUAT_NORM_TOLERANCE`` (some releases have them; they are normalised, not rejected).
     """
 
     root: Path
@@ -56,6 +63,7 @@ class CambridgeSplit:
     images: list[str]
     xyz: np.ndarray
     wpqr: np.ndarray
+    n_renormalised: int = 0
 
     def __len__(self) -> int:
         return len(self.images)
@@ -84,7 +92,8 @@ def read_cambridge(path, check_images: bool = True) -> CambridgeSplit:
     an absolute image path or one that leaves the dataset folder (``..``), and (with
     ``check_images``) an image file that does not exist. Accepted: CRLF line ends, a UTF-8
     BOM, and image names with spaces (the last seven columns are the pose). A missing file
-    raises :class:`perceptlab.io.MissingFileError` (also a FileNotFoundError).
+    raises :class:`perceptlab.io.MissingFileError` (also a FileNotFoundError). A quaternion
+    that is not unit length is normalised and counted in ``n_renormalised``.
     """
     path = Path(path)
     if not path.is_file():
@@ -129,7 +138,10 @@ def read_cambridge(path, check_images: bool = True) -> CambridgeSplit:
         raise FormatError(path, len(lines), "no pose rows")
     arr = np.stack(rows)
     split = path.stem.removeprefix("dataset_")
-    return CambridgeSplit(path.parent, split, images, arr[:, :3], quat_canonical(arr[:, 3:]))
+    off = np.abs(np.linalg.norm(arr[:, 3:], axis=1) - 1.0) > QUAT_NORM_TOLERANCE
+    return CambridgeSplit(
+        path.parent, split, images, arr[:, :3], quat_canonical(arr[:, 3:]), int(off.sum())
+    )
 
 
 def write_cambridge(path, images, xyz, wpqr) -> Path:
@@ -196,7 +208,9 @@ def read_panoptic_calibration(path) -> list[PanopticCamera]:
 
     Rejected, at the line of the camera: a missing field, a non-numeric or non-finite value,
     a bad shape, an ``R`` that is not a rotation, a ``K`` without positive focal lengths (see
-    :func:`check_camera`), a non-integer panel or node, and a name used by an earlier camera.
+    :func:`check_camera`), a ``distCoef`` of a length OpenCV has no model for, a
+    ``resolution`` that is not two positive integers or leaves the principal point outside,
+    a non-integer panel or node, and a name used by an earlier camera.
     """
     path = Path(path)
     if not path.is_file():
@@ -256,6 +270,27 @@ def read_panoptic_calibration(path) -> list[PanopticCamera]:
                 raise FormatError(path, line, f"{where}: {f} must be an integer, got {v!r}")
             panel_node.append(int(v))
         check_camera(path, line, str(c["name"]), K, R, t, d)
+        if d.size not in DIST_COEF_SIZES:
+            raise FormatError(
+                path,
+                line,
+                f"{where}: distCoef must hold one of {DIST_COEF_SIZES} values, got {d.size}",
+            )
+        if "resolution" in c:
+            res = c["resolution"]
+            ok = isinstance(res, list) and len(res) == 2
+            ok = ok and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in res)
+            if not ok:
+                raise FormatError(
+                    path, line, f"{where}: resolution must be [width, height] > 0, got {res!r}"
+                )
+            if not (0 <= K[0, 2] < res[0] and 0 <= K[1, 2] < res[1]):
+                raise FormatError(
+                    path,
+                    line,
+                    f"{where}: principal point ({K[0, 2]}, {K[1, 2]}) is outside the "
+                    f"{res[0]}x{res[1]} image",
+                )
         name = str(c["name"])
         if name in first_line:
             raise FormatError(
