@@ -27,6 +27,9 @@ def test_nb01(notebook_metrics):
     if m["blank_view_error_rate_ratio"] is not None:
         assert m["blank_view_error_rate_ratio"] > 0
     paper = {r["quantity"]: r["paper"] for r in rec["table"]}
-    assert paper["test relative RMSE (Eq. 3)"] == 6.356
-    assert paper["test correlation, Pearson r"] == 0.0279
+    assert paper["test relative RMSE (Eq. 3), paper's label"] == 6.356
+    assert paper["test correlation, Pearson r, paper's label"] == 0.0279
+    assert rec["paper"]["test_pearson"] == 0.0279  # stored under the key it is compared with
+    for key in ("vo_ate_rmse_m", "blank_share", "blank_view_rpe_ratio", "labels"):
+        assert key in m, key
     assert {c["claim"] for c in rec["claims"]} and all("evidence" in c for c in rec["claims"])

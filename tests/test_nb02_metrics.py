@@ -14,37 +14,45 @@ def test_nb02(notebook_metrics):
     rec = notebook_metrics("02_squeezenet_odometry_error")
     m = rec["metrics"]
     for key in (
+        "label",
         "n_bins",
         "train_accuracy",
         "val_accuracy",
         "val_within_one_accuracy",
         "chance_accuracy",
+        "chance_within_one_accuracy",
         "val_rmse_rel",
         "val_pearson",
-        "val_correlation_eq4",
+        "test_pearson",
+        "largest_seed_spread",
+        "fast_path",
+        "other_label",
     ):
         assert key in m, key
+    assert m["label"] in ("rpe", "ate_rate") and m["other_label"]["label"] != m["label"]
     assert m["chance_accuracy"] == pytest.approx(1 / m["n_bins"])
     for key in ("train_accuracy", "val_accuracy", "val_within_one_accuracy"):
         assert 0 <= m[key] <= 1
     assert m["val_within_one_accuracy"] >= m["val_accuracy"]
+    assert m["chance_within_one_accuracy"] >= m["chance_accuracy"]
     assert m["val_rmse_rel"] > 0
+    assert m["fast_path"]["precision"] in ("fp32", "bf16")
     for name in ("rnn_imu", "cnn_lstm", "squeezenet_lstm", "svr"):
-        assert {"rmse_rel", "pearson"} <= set(m[name]), name
-        if m[name]["rmse_rel"] is not None:
-            assert m[name]["rmse_rel"] > 0
-        if m[name]["pearson"] is not None:
-            assert -1 <= m[name]["pearson"] <= 1
-    assert set(m["train_val_gap"]) == {"paper (no regularisation)", "regularised", "manoeuvre"}
+        for split in ("val", "test"):
+            r = m["baselines"][name][split]
+            assert {"rmse_rel", "pearson"} <= set(r), (name, split)
+            if r["rmse_rel"] is not None:
+                assert r["rmse_rel"] > 0
+            if r["pearson"] is not None:
+                assert -1 <= r["pearson"] <= 1
+    assert {"paper (no regularisation)", "regularised"} <= set(m["train_val_gap"])
     assert all(math.isfinite(g) for g in m["train_val_gap"].values())
-    quantities = {row["quantity"] for row in rec["table"]}
-    assert "SqueezeNet validation accuracy" in quantities
     paper = {row["quantity"]: row["paper"] for row in rec["table"]}
-    assert paper["SqueezeNet correlation (Pearson)"] == 0.504
-    claims = {c["claim"]: c for c in rec["claims"]}
-    claim = claims["the deep CNN beats the classical and recurrent baselines in correlation"]
-    assert claim["reproduced"] is None  # stub data proves nothing either way
-    assert "SqueezeNet" in claim["evidence"]
+    assert paper["SqueezeNet validation accuracy"] == 0.09
+    assert paper["SqueezeNet Pearson r, val"] == 0.504
+    claims = [c for c in rec["claims"] if c["claim"].startswith("the deep CNN correlates")]
+    assert len(claims) == 1 and claims[0]["reproduced"] is None  # stub data proves nothing
+    assert "evidence" in claims[0]
 
 
 @pytest.mark.notebook

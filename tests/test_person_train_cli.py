@@ -51,6 +51,7 @@ def test_collect_chooses_on_validation_and_exports(grid_run):
     state = net.state_dict()
     assert all(torch.equal(state[k], v) for k, v in best["model"].items() if k in state)
     assert config["best_epoch"] == best["epoch"] == m["best_epoch"]
+    assert config["depth_mode"] == "reference"  # the command's default
 
 
 def test_the_notebooks_grid_search_reads_the_commands_runs(grid_run):
@@ -135,11 +136,13 @@ def test_the_command_trains_on_the_real_samples(tmp_path, capsys):
     data = lay_out_real_samples(tmp_path / "nicr")
     out = tmp_path / "out"
     argv = ["--data", str(data), "--out", str(out), "--backbone", "donet", "--epochs", "2",
-            "--batch-size", "4", "--lambdas", "0.8/0.2/0.1"]  # fmt: skip
+            "--batch-size", "4", "--lambdas", "0.8/0.2/0.1",
+            "--depth-mode", "relative"]  # fmt: skip
     assert cli.main(argv) == 0
     text = capsys.readouterr().out
     assert "train 5, valid 3, test 3 patches at 126x48" in text
     m = json.loads((out / "metrics.json").read_text())
     assert m["config"]["weights"] == [["person", 0.1], ["posture", pytest.approx(0.18)],
                                       ["orientation", pytest.approx(0.72)]]  # fmt: skip
-    assert load_person_net(out / "person_net.pt")[1]["backbone"] == "donet"
+    config = load_person_net(out / "person_net.pt")[1]
+    assert config["backbone"] == "donet" and config["depth_mode"] == "relative"

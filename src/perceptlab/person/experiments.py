@@ -342,6 +342,7 @@ def network_rows(specs, size_for) -> list[dict]:
 
 
 def n_parameters(model) -> int:
+    """The number of parameters of ``model`` (every tensor, trainable or not)."""
     return sum(p.numel() for p in model.parameters())
 
 

@@ -101,6 +101,7 @@ def predict_patches(model, config: dict, patches) -> list[dict]:
 
 
 def main(argv=None) -> int:
+    """Print one JSON line per patch; return 0, or 2 with a message naming the bad file."""
     ap = argparse.ArgumentParser(
         prog="python -m perceptlab.person.predict",
         description="Person probability, posture and upper-body orientation of depth patches.",

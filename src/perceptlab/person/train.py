@@ -49,6 +49,7 @@ from perceptlab import accel
 from perceptlab import distributed as ddp
 from perceptlab.io import write_json
 from perceptlab.person import formats as nicr
+from perceptlab.person.batches import DEPTH_MODES
 from perceptlab.person.evaluation import best_threshold, predict
 from perceptlab.person.experiments import SplitCache
 from perceptlab.person.export import net_config, save_person_net
@@ -97,6 +98,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
     p.add_argument("--precision", default="auto", choices=("auto", *accel.PRECISIONS))
+    p.add_argument(
+        "--depth-mode",
+        default="reference",
+        choices=DEPTH_MODES,
+        help="network input: 'reference' (depth / 18000, the reference code) or 'relative' "
+        "(depth about the patch median, notebook 04's default); stored in person_net.pt",
+    )
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
     p.add_argument("--prune", action="store_true", help="on collect, delete the losers' folders")
     p.add_argument("--progress", action="store_true", help="progress bars (rank 0)")
@@ -202,8 +210,9 @@ def selected_points(args, points):
     return list(points)
 
 
-def load_splits(data_dir: Path, size) -> dict:
-    """The stacked train / valid / test splits of ``data_dir`` at ``size`` (H, W)."""
+def load_splits(data_dir: Path, size, mode: str = "reference") -> dict:
+    """The stacked train / valid / test splits of ``data_dir`` at ``size`` (H, W), in the
+    depth ``mode`` of :func:`perceptlab.person.batches.preprocess`."""
     try:
         records = {s: nicr.load_all(data_dir, s) for s in ("train", "valid", "test")}
     except (nicr.DatasetFormatError, ValueError) as exc:
@@ -211,7 +220,7 @@ def load_splits(data_dir: Path, size) -> dict:
     for split, recs in records.items():
         if not recs:
             _fail(f"{data_dir}: the {split} split holds no patches")
-    return SplitCache(records)[size]
+    return SplitCache(records, mode)[size]
 
 
 def train_point(cfg: TrainConfig, data: dict, root: Path, device: str) -> dict:
@@ -241,7 +250,7 @@ def train_point(cfg: TrainConfig, data: dict, root: Path, device: str) -> dict:
 
 
 def collect(base: TrainConfig, points, data: dict, out: Path, device: str, *, prune: bool,
-            extra: dict) -> dict:  # fmt: skip
+            extra: dict, depth_mode: str = "reference") -> dict:  # fmt: skip
     """Choose among the trained points, export the winner, write ``metrics.json``."""
     root = out / "checkpoints"
     found, missing = {}, []
@@ -272,7 +281,7 @@ def collect(base: TrainConfig, points, data: dict, out: Path, device: str, *, pr
         thr = best_threshold(val_pred["person_prob"], data["valid"]["person"].numpy())
     config = net_config(cfg.backbone, cfg.tasks, cfg.input_size, point=chosen, threshold=thr,
                         weights=dict(cfg.weights or {}), weighting=cfg.weighting,
-                        best_epoch=int(best["epoch"]))  # fmt: skip
+                        best_epoch=int(best["epoch"]), depth_mode=depth_mode)  # fmt: skip
     save_person_net(out / "person_net.pt", model.cpu(), config)
     metrics = {
         "config": asdict(base),
@@ -316,7 +325,7 @@ def main(argv=None) -> int:
         return 0
     base = base_config(args)
     todo = [] if args.collect else selected_points(args, points)
-    data = load_splits(args.data, base.input_size)
+    data = load_splits(args.data, base.input_size, args.depth_mode)
     probe = build_person_net(base.backbone, base.tasks)
     fast = accel.resolve(args.precision, device=device, model=probe)
     say(f"data {args.data}: " + ", ".join(f"{s} {len(d['x'])}" for s, d in data.items())
@@ -336,7 +345,8 @@ def main(argv=None) -> int:
     if ctx.is_main and (args.collect or (args.point is None and args.point_index is None)):
         extra = {"fast": fast.describe(), "world_size": ctx.world_size, "device": device,
                  "command": sys.argv, "runs": runs, "load_average": os.getloadavg()}  # fmt: skip
-        m = collect(base, points, data, args.out, device, prune=args.prune, extra=extra)
+        m = collect(base, points, data, args.out, device, prune=args.prune, extra=extra,
+                    depth_mode=args.depth_mode)  # fmt: skip
         say(f"chosen {m['chosen']} of {len(points)} point(s) on validation: test "
             f"{_short(m['test'])}; wrote {args.out / 'metrics.json'}, "
             f"{args.out / 'person_net.pt'}")  # fmt: skip
