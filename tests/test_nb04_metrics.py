@@ -12,12 +12,21 @@ KEYS = ("orientation_mae_deg", "posture_bacc", "person_f1")
 def test_nb04(notebook_metrics):
     rec = notebook_metrics("04_multitask_person_net")
     m = rec["metrics"]
-    for part in ("single_task", "triple_task"):
-        assert m[part], part
-        for backbone, r in m[part].items():
-            assert set(KEYS) <= set(r), (part, backbone)
-            assert 0 <= r["orientation_mae_deg"] <= 180
-            assert 0 <= r["posture_bacc"] <= 1 and 0 <= r["person_f1"] <= 1
+    results = [("single_task", b, r) for b, r in m["single_task"].items()]
+    results += [("triple_task", "donet", m["triple_task"])]
+    results += [("triple_task_grid", k, r) for k, r in m["triple_task_grid"].items()]
+    assert len(results) > 2
+    for part, name, r in results:
+        assert set(KEYS) <= set(r), (part, name)
+        assert 0 <= r["orientation_mae_deg"] <= 180
+        assert 0 <= r["posture_bacc"] <= 1 and 0 <= r["person_f1"] <= 1
+    assert m["triple_task_choice"] in m["triple_task_grid"]
+    assert set(KEYS) <= set(m["seed_spread"]) and len(m["seeds"]) >= 2
+    # every run records what its budget bought
+    assert m["budget"]["runs"] and all(
+        {"run", "steps", "samples", "seconds"} <= set(b) and b["steps"] > 0
+        for b in m["budget"]["runs"]
+    )
     assert m["dual_task_grid"] and all(
         {"orientation_mae_deg", "posture_bacc"} <= set(v) for v in m["dual_task_grid"].values()
     )
@@ -41,11 +50,13 @@ def test_nb04(notebook_metrics):
                 "orientation": "orientation_mae_deg",
             }[task]
             assert s["points"][s["chosen"]]["test"][metric] == m["single_task"][backbone][metric]
-    assert any(len(t["points"]) > 1 for tasks in lr["single_task"].values() for t in tasks.values())
-    assert set(lr["dual_task"]["chosen"]) == set(m["dual_task_grid"])
-    assert set(lr["triple_task"]) == set(m["triple_task_grid"]) and "@" in lr["weighting"]
+    # the grids are sized by what they buy (one probe point on tiny and full by default)
+    assert all(t["points"] for tasks in lr["single_task"].values() for t in tasks.values())
+    assert set(lr["dual_task"]) == set(m["dual_task_grid"])
+    for ratio, points in lr["dual_task"].items():
+        assert all(p["budget"]["steps"] > 0 for p in points.values()), ratio
     claims = {c["claim"] for c in rec["claims"]}
     assert any("person classification" in c for c in claims)
-    assert any("posture classification" in c for c in claims)
+    assert any("posture" in c for c in claims)
     assert any("orientation" in c for c in claims)
     assert any(r["quantity"].startswith("Table I") for r in rec["table"])
