@@ -13,38 +13,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "perceptlab"
 
-# Public names still without a docstring, as "<path under src/perceptlab>::<name>".
-# This list may only shrink: document a name and delete its line here (the test fails
-# while a documented name is still listed); never add a line for new code.
-UNDOCUMENTED = {
-    "bench.py::main",
-    "camera_pose/bench.py::run",
-    "camera_pose/experiment.py::predict",
-    "camera_pose/experiment.py::ckpt",
-    "fidelity/bench.py::run",
-    "fidelity/deep/bench.py::run",
-    "fidelity/formats.py::write_file_list",
-    "fidelity/formats.py::write_imu",
-    "fidelity/formats.py::write_intrinsics",
-    "fidelity/stubs.py::stub_config",
-    "fidelity/twin.py::camera_of",
-    "latency/bench.py::run",
-    "person/batches.py::subset",
-    "person/bench.py::run",
-    "person/evaluation.py::own_best_epoch",
-    "person/formats.py::write_mask_png",
-    "person/formats.py::read_mask",
-    "person/formats.py::category_for",
-    "person/formats.py::write_orientation_sample",
-    "person/generate.py::splits_present",
-    "person/scenes.py::random_shape",
-    "person/training.py::TrainResult",
-    "person/training.py::make_optimizer",
-    "person/twin.py::random_person",
-    "warehouse/bench.py::run",
-    "warehouse/stubs.py::write_stubs",
-    "warehouse/training.py::free_space_loss",
-}
+# Public names allowed without a docstring, as "<path under src/perceptlab>::<name>".
+# Empty now, and it stays so: document new code instead of listing it here.
+UNDOCUMENTED: set[str] = set()
 
 MODULES = sorted(SRC.rglob("*.py"))
 ISSUE_NUMBER = re.compile(r"\bissues?[\s_#-]*\d+", re.IGNORECASE)

@@ -34,6 +34,8 @@ MODULES = (
 
 
 def main(argv=None) -> int:
+    """``make bench``: run each package's ``bench.run`` and write ``results/bench.json``;
+    returns the exit status."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     ap.add_argument("--only", nargs="*", default=None, help="module names to run")

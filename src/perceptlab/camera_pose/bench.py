@@ -19,6 +19,8 @@ CASES = ((224, 1, "fc7_batch1"), (224, 16, "fc7_batch16"))
 
 
 def run(quick: bool = False) -> dict:
+    """``make bench`` rows of notebook 03: VGG19 fc7 images/s in fp32 and on the fast path, with
+    its parity."""
     weights = find_vgg19_weights()
     net = VGG19FC7(weights)
     out = {

@@ -120,6 +120,8 @@ def _pose_loss(input_noise: float = 0.0):
 
 
 def predict(model, X, batch: int = 1024) -> np.ndarray:
+    """``model`` on the rows of ``X`` (N, k) in batches, in eval mode: an (N, outputs) float
+    array."""
     model.eval()
     with torch.no_grad():
         return np.concatenate(
@@ -286,6 +288,7 @@ def config_name(cfg: dict) -> str:
 
 
 def ckpt(root, *parts) -> Path | None:
+    """The checkpoint folder ``root/parts...``, or None when ``root`` is None (no checkpoints)."""
     return None if root is None else Path(root).joinpath(*parts)
 
 

@@ -36,6 +36,7 @@ def _rate(fn, items) -> float:
 
 
 def run(quick: bool = False) -> dict:
+    """``make bench`` rows of the fidelity twin: render, odometry and feature timings per frame."""
     n = 10 if quick else 60
     cfg = TwinConfig()
     cam = camera_of(cfg)

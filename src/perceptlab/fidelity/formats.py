@@ -187,6 +187,8 @@ def read_file_list(path):
 
 
 def write_file_list(path, t, names, header: str) -> Path:
+    """Write a TUM image list (``rgb.txt`` / ``depth.txt``): two comment lines, then ``timestamp
+    filename`` (s)."""
     out = [f"# {header}", "# timestamp filename"]
     out += [f"{ti:.6f} {n}" for ti, n in zip(t, names)]
     return write_text(path, "\n".join(out) + "\n")
@@ -210,6 +212,8 @@ class ImuData:
 
 
 def write_imu(path, t, values) -> Path:
+    """Write ``imu.txt``: timestamps (N,) s and values (N, 9): accelerometer (m/s^2), gyroscope
+    (rad/s), gravity direction."""
     values = np.asarray(values, float)
     if values.ndim != 2 or values.shape[1] != 9 or len(values) != len(t):
         raise ValueError(f"write_imu: values must be (N, 9) with N={len(t)}, got {values.shape}")
@@ -254,6 +258,8 @@ class Intrinsics:
 
 
 def write_intrinsics(root, intr: Intrinsics) -> Path:
+    """Write ``root/intrinsics.json`` (fx, fy, cx, cy in pixels, width, height, depth scale),
+    atomically."""
     return write_json(Path(root) / "intrinsics.json", intr.__dict__)
 
 

@@ -26,6 +26,8 @@ STUB_CONFIG = dict(
 
 
 def stub_config(seed: int = 0) -> TwinConfig:
+    """The twin configuration of the tiny fixtures in ``data_stubs/fidelity`` (a few short
+    flights)."""
     return TwinConfig(seed=seed, **STUB_CONFIG)
 
 

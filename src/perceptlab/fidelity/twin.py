@@ -131,6 +131,8 @@ def disparity_quantize(depth: np.ndarray, k: float = 2.85e-3) -> np.ndarray:
 
 
 def camera_of(cfg: TwinConfig) -> PinholeCamera:
+    """The pinhole camera of a twin configuration (image size in pixels, horizontal field of
+    view)."""
     return PinholeCamera.from_fov(cfg.width, cfg.height, cfg.hfov_deg)
 
 

@@ -54,6 +54,8 @@ def inference_targets(quick: bool = False, threads: int | None = None) -> dict:
 
 
 def run(quick: bool = False) -> dict:
+    """``make bench`` rows of notebook 05: training and inference throughput, fp32 against the
+    fast path, with parity on a trained DONet."""
     load = [os.getloadavg()[0]]
     threads = torch.get_num_threads()
     train = training_throughputs(quick=quick, repeats=2 if quick else 5)

@@ -95,6 +95,7 @@ def task_mask(data: dict[str, torch.Tensor], task: str) -> torch.Tensor:
 
 
 def subset(data: dict[str, torch.Tensor], idx) -> dict[str, torch.Tensor]:
+    """The rows ``idx`` of every tensor of a stacked split (a dict of equally long tensors)."""
     idx = torch.as_tensor(idx)
     return {k: v[idx] for k, v in data.items()}
 

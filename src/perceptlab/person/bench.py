@@ -78,6 +78,8 @@ def training_throughput(quick: bool = False) -> list[dict]:
 
 
 def run(quick: bool = False) -> dict:
+    """``make bench`` rows of notebook 04: region proposals per Kinect2 frame and training
+    samples/s."""
     from threadpoolctl import threadpool_limits
 
     from perceptlab.person.proposals import RegionProposer

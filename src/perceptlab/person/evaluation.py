@@ -99,6 +99,8 @@ def rank_sum_epoch(history: list[dict], prefix: str = "val_") -> int:
 
 
 def own_best_epoch(history: list[dict], task: str, prefix: str = "val_") -> int:
+    """The epoch whose ``prefix`` metric of ``task`` is best (min for orientation MAE, max
+    otherwise); NaN never wins."""
     key, mode = TASK_METRIC[task]
     vals = np.array([h.get(prefix + key, np.nan) for h in history], float)
     return int(np.nanargmin(vals) if mode == "min" else np.nanargmax(vals))

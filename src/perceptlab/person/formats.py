@@ -90,6 +90,7 @@ def write_depth_pgm(path, depth_mm: np.ndarray) -> Path:
 
 
 def write_mask_png(path, mask: np.ndarray) -> Path:
+    """Write a boolean mask (H, W) as an 8-bit PNG (255 = person), atomically."""
     with atomic_path(path) as tmp:
         if not cv2.imwrite(str(tmp), np.where(mask, 255, 0).astype(np.uint8)):
             raise OSError(f"{path}: cv2 could not write the PNG")
@@ -110,6 +111,8 @@ def read_depth(path) -> np.ndarray:
 
 
 def read_mask(path) -> np.ndarray:
+    """Read a mask PNG as a boolean (H, W) array; a missing or unreadable file is a
+    DatasetFormatError naming it."""
     path = Path(path)
     if not path.exists():
         raise DatasetFormatError(path, None, "mask file is missing")
@@ -188,6 +191,8 @@ def _get(obj: dict, key: str, path: Path, text: str, kind=(int, float)):
 
 
 def category_for(is_person: bool, posture_session: str | None, building: str | None) -> str:
+    """The NICR Multi-Task folder name of a sample: ``person-<session>`` or
+    ``non-person-<building>``."""
     return f"person-{posture_session}" if is_person else f"non-person-{building}"
 
 
@@ -287,6 +292,8 @@ def load_multitask(root, split: str) -> list[PatchRecord]:
 def write_orientation_sample(
     root, split, person_id: int, basename, depth_mm, mask_patch, box, degree: float
 ):
+    """Write one NICR Orientation sample (depth PGM in mm, mask PNG, json with Degree and ROIs)
+    under ``root/<split>``."""
     s = OR_SPLITS[split]
     base = Path(root) / s
     x0, y0, x1, y1 = box

@@ -282,5 +282,6 @@ def ensure_twin(data_dir, cfg: TwinConfig, progress: bool = True, workers: int =
 
 
 def splits_present(data_dir) -> dict[str, bool]:
+    """Which Multi-Task splits (train / valid / test) have a folder under ``data_dir``."""
     d = Path(data_dir)
     return {s: (d / MT_DIR / s).is_dir() for s in SPLITS}

@@ -44,6 +44,7 @@ class PersonSpec:
 
 
 def random_shape(rng: np.random.Generator) -> BodyShape:
+    """A random body: height 1.55-1.95 m and a build factor 0.85-1.3 (girth)."""
     return BodyShape(height=float(rng.uniform(1.55, 1.95)), build=float(rng.uniform(0.85, 1.3)))
 
 

@@ -76,6 +76,9 @@ class TrainConfig:
 
 @dataclass
 class TrainResult:
+    """One trained person net: its config, model (best epoch loaded), history, person threshold,
+    checkpoint folder, validation and test metrics and budget."""
+
     config: TrainConfig
     model: torch.nn.Module
     history: list[dict]
@@ -108,6 +111,7 @@ def _groups(data, tasks, max_train, rng):
 
 
 def make_optimizer(name: str, params, lr: float):
+    """The optimizer of section V-A: Adam, or SGD with momentum 0.9, at learning rate ``lr``."""
     if name == "adam":
         return torch.optim.Adam(params, lr=lr)
     if name == "sgd":

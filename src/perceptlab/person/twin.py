@@ -204,6 +204,8 @@ def _random_position(rng, dmin, dmax, half_fov_deg=28.0):
 
 
 def random_person(identity: int, shape, posture: str, rng, dmin=1.0, dmax=10.0) -> PersonSpec:
+    """A person of ``identity`` and ``shape`` in ``posture`` at a random place 1-10 m from the
+    sensor, facing a random direction (deg); a seat when sitting."""
     seat = None if posture != "sitting" else ("chair" if rng.random() < 0.6 else "stool")
     return PersonSpec(
         identity,

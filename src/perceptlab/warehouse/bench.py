@@ -19,6 +19,8 @@ def _median_ms(fn, repeats: int) -> float:
 
 
 def run(quick: bool = False) -> dict:
+    """``make bench`` rows of notebook 06: latency of the keypoint, free-space and multi-task
+    nets, depth validation and the refiner."""
     from perceptlab.profiling.timing import measure_latency
     from perceptlab.warehouse.depth import validate_keypoint_depth
     from perceptlab.warehouse.localization import KeypointRefiner, MonoLocoBaseline

@@ -12,4 +12,6 @@ STUB_SCALE = 0.25
 
 
 def write_stubs(out_dir: Path, seed: int = 0) -> None:
+    """Write the tiny warehouse fixtures (a few frames, JSON-lines annotations) into
+    ``out_dir``."""
     write_twin(Path(out_dir), STUB_FRAMES, seed=seed, scale=STUB_SCALE, test_fraction=0.3)

@@ -117,6 +117,8 @@ def keypoint_loss(heatmap_logits, batch) -> torch.Tensor:
 
 
 def free_space_loss(logits, batch) -> torch.Tensor:
+    """Pixel-wise cross-entropy of the free-space logits (N, 2, H, W) against ``batch['masks']``
+    (N, H, W)."""
     return F.cross_entropy(logits, batch["masks"])
 
 

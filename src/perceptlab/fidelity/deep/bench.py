@@ -44,6 +44,8 @@ def _frames(w: int, h: int, seed: int = 0):
 
 
 def run(quick: bool = False) -> dict:
+    """``make bench`` rows of notebook 02: optical-flow frames/s and SqueezeNet samples/s (fp32
+    and fast path)."""
     out: dict = {"torch_threads": torch.get_num_threads(), "opencv_threads": cv2.getNumThreads()}
     reps = 3 if quick else 15
     for w, h in ((640, 480), (320, 240)):
