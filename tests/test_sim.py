@@ -216,3 +216,57 @@ def test_notebook00_table_and_width_knob():
     assert DECLARED.resolve("full", {"width": None}).width == 320
     with pytest.raises(ValueError, match="width"):
         DECLARED.resolve("tiny", {"width": 16})
+
+
+class _PerPixel:
+    """A primitive seen through the generic interface only: no ``intersect_grid`` and
+    materialised (non-broadcast) surface arrays, so ``render`` takes its per-ray path."""
+
+    def __init__(self, prim):
+        self.prim, self.instance_id, self.class_id = prim, prim.instance_id, prim.class_id
+
+    def obb(self):
+        return self.prim.obb()
+
+    def intersect(self, T_cw, d, near):
+        return self.prim.intersect(T_cw, d, near)
+
+    def surface(self, T_cw, p):
+        normals, colors = self.prim.surface(T_cw, p)
+        return np.array(normals), np.array(colors)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_grid_ray_test_equals_the_per_ray_test(seed):
+    rng = np.random.default_rng(seed)
+    cam = PinholeCamera.from_fov(64, 48, 70)
+    prims, T = benchmark_room(seed)
+    xs, ys = cam.rays[0, :, 0], cam.rays[:, 0, 1]
+    for prim in prims:
+        T2 = T.copy()
+        T2[:3, 3] += rng.normal(0, 0.5, 3)  # some poses put walls behind the near plane
+        flat = prim.intersect(T2, cam.rays.reshape(-1, 3), 0.05).reshape(48, 64)
+        grid = prim.intersect_grid(T2, xs, ys, 0.05)
+        # The same rays hit; depths differ only by the summation order of the dot products.
+        hit = np.isfinite(flat)
+        assert np.array_equal(np.isfinite(grid), hit)
+        assert np.abs(grid[hit] - flat[hit]).max(initial=0.0) <= 1e-12
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_fast_render_is_bit_identical_to_the_generic_path(seed):
+    prims, T = benchmark_room(seed)
+    ahead = se3_inverse(T)[:3] @ np.array([0.2, 0.1, 1.5, 1.0])  # 1.5 m in front of the camera
+    prims = [*prims, Sphere(ahead, 0.3, instance_id=77, class_id=3)]
+    cam = PinholeCamera.from_fov(160, 120, 70)
+    fast = render(prims, cam, T, max_range=5.0)
+    slow = render([_PerPixel(p) for p in prims], cam, T, max_range=5.0)
+    for name in ("rgb", "depth", "instance", "class_id"):
+        assert getattr(fast, name).dtype == getattr(slow, name).dtype, name
+    # Unchanged to within quantisation: the same owner per pixel, and the same colour and
+    # float32 depth up to the last bit of the float64 ray test.
+    assert np.array_equal(fast.instance, slow.instance)
+    assert np.array_equal(fast.class_id, slow.class_id)
+    assert np.abs(fast.rgb.astype(int) - slow.rgb.astype(int)).max() <= 1
+    assert np.abs(fast.depth - slow.depth).max() <= 1e-6
+    assert (fast.instance == 77).any() and (fast.class_id == 3).any()

@@ -1,4 +1,9 @@
-"""Renderer speed: frames/s at 320x240 for the 12-plane, 10-box room, single-threaded."""
+"""Renderer speed: frames/s at 320x240 for the 12-plane, 10-box room, single-threaded.
+
+The baseline in the same run is the renderer's generic per-ray path (each primitive seen
+only through ``intersect`` / ``surface``, as before the grid ray test), so the ratio says
+what the separable ray test and the flat-face shading buy on this machine.
+"""
 
 from __future__ import annotations
 
@@ -12,26 +17,52 @@ from perceptlab.sim.render import render
 from perceptlab.sim.scenes import benchmark_room
 
 
+class _PerRay:
+    """A primitive without ``intersect_grid`` and with materialised surface arrays."""
+
+    def __init__(self, prim):
+        self.prim, self.instance_id, self.class_id = prim, prim.instance_id, prim.class_id
+
+    def obb(self):
+        return self.prim.obb()
+
+    def intersect(self, T_cw, d, near):
+        return self.prim.intersect(T_cw, d, near)
+
+    def surface(self, T_cw, p):
+        normals, colors = self.prim.surface(T_cw, p)
+        return np.array(normals), np.array(colors)
+
+
+def _median_s(prims, cam, T_cw, repeats: int) -> float:
+    render(prims, cam, T_cw)  # warm-up: builds the ray cache
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        render(prims, cam, T_cw)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
 def run(quick: bool = False) -> dict:
     """Time the renderer on :func:`~perceptlab.sim.scenes.benchmark_room` at 320 x 240 px.
 
-    One warm-up frame, then 30 frames (5 with ``quick``) on one BLAS/OpenMP thread.
-    Returns frames/s and the median frame time in ms of those repeats, with the counts.
+    One warm-up frame, then 30 frames (5 with ``quick``) per path on one BLAS/OpenMP
+    thread. Returns frames/s and the median frame time in ms of the fast path, the same
+    for the per-ray path, and their ratio.
     """
     prims, T_cw = benchmark_room(0)
     cam = PinholeCamera.from_fov(320, 240, 70)
-    render(prims, cam, T_cw)  # warm-up: builds the ray cache
-    times = []
+    repeats = 5 if quick else 30
     with threadpool_limits(1):  # one thread: a per-core figure, comparable across machines
-        for _ in range(5 if quick else 30):
-            t0 = time.perf_counter()
-            render(prims, cam, T_cw)
-            times.append(time.perf_counter() - t0)
-    med = float(np.median(times))
+        fast = _median_s(prims, cam, T_cw, repeats)
+        per_ray = _median_s([_PerRay(p) for p in prims], cam, T_cw, repeats)
     return {
-        "render_320x240_fps": round(1.0 / med, 1),
-        "render_320x240_median_ms": round(1e3 * med, 2),
+        "render_320x240_fps": round(1.0 / fast, 1),
+        "render_320x240_median_ms": round(1e3 * fast, 2),
+        "per_ray_path_fps": round(1.0 / per_ray, 1),
+        "speedup_vs_per_ray": round(per_ray / fast, 2),
         "primitives": len(prims),
-        "repeats": len(times),
+        "repeats": repeats,
         "threads": 1,
     }

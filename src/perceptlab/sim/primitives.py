@@ -22,6 +22,11 @@ def _cam(T_cw: np.ndarray, p) -> np.ndarray:
     return T_cw[:3, :3] @ np.asarray(p, float) + T_cw[:3, 3]
 
 
+def _grid_dot(a: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """``d . a`` (h, w) for the grid rays d = (xs[j], ys[i], 1): a sum of a row and a column."""
+    return (a[0] * xs)[None, :] + (a[1] * ys + a[2])[:, None]
+
+
 def _first_positive_root(a, b, c, near):
     """Smallest root of a t^2 + 2 b t + c = 0 greater than ``near``; inf where none."""
     disc = b * b - a * c
@@ -62,11 +67,12 @@ class Rectangle:
         v = v - (v @ self.u) * self.u  # keep the frame orthonormal
         self.v = v / np.linalg.norm(v)
         self.half = np.array(self.size, float) / 2
+        self._normal = np.cross(self.u, self.v)  # once: np.cross costs more than the ray test
 
     @property
     def normal(self) -> np.ndarray:
         """World-frame unit normal ``u x v`` (3,); the rectangle is seen from both sides."""
-        return np.cross(self.u, self.v)
+        return self._normal
 
     def obb(self) -> np.ndarray:
         """(8, 3) world-frame corners in m of a box that encloses the primitive."""
@@ -85,6 +91,22 @@ class Rectangle:
             t = (c @ n) / dn
         p = d * t[:, None] - c
         ok = (np.abs(p @ u) <= self.half[0]) & (np.abs(p @ v) <= self.half[1]) & (t > near)
+        return np.where(ok, t, _INF)
+
+    def intersect_grid(self, T_cw, xs, ys, near):
+        """:meth:`intersect` for the pixel grid of rays (xs[j], ys[i], 1): depth (h, w) in m.
+
+        The same arithmetic as :meth:`intersect`, written as row-plus-column sums because
+        every dot product with a grid ray is separable; no (M, 3) array is formed.
+        """
+        R = T_cw[:3, :3]
+        c, n = _cam(T_cw, self.center), R @ self.normal
+        u, v = R @ self.u, R @ self.v
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (c @ n) / _grid_dot(n, xs, ys)
+            ok = np.abs(t * _grid_dot(u, xs, ys) - c @ u) <= self.half[0]
+            ok &= np.abs(t * _grid_dot(v, xs, ys) - c @ v) <= self.half[1]
+        ok &= t > near
         return np.where(ok, t, _INF)
 
     def surface(self, T_cw, p):
@@ -134,6 +156,26 @@ class Box:
             t2 = (self.half - o) / dl
         tn = np.minimum(t1, t2).max(1)
         tf = np.maximum(t1, t2).min(1)
+        return np.where((tn <= tf) & (tn > near), tn, _INF)
+
+    def intersect_grid(self, T_cw, xs, ys, near):
+        """:meth:`intersect` for the pixel grid of rays (xs[j], ys[i], 1): depth (h, w) in m.
+
+        The slab test one box axis at a time on (h, w) arrays, with the same arithmetic as
+        :meth:`intersect`.
+        """
+        axes = T_cw[:3, :3] @ self.R
+        o = -(_cam(T_cw, self.center) @ axes)
+        tn = tf = None
+        for k in range(3):
+            dl = _grid_dot(axes[:, k], xs, ys)
+            dl[np.abs(dl) < 1e-12] = 1e-12
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                t1 = (-self.half[k] - o[k]) / dl
+                t2 = (self.half[k] - o[k]) / dl
+            lo, hi = np.minimum(t1, t2), np.maximum(t1, t2, out=t1)
+            tn = lo if tn is None else np.maximum(tn, lo, out=tn)
+            tf = hi if tf is None else np.minimum(tf, hi, out=tf)
         return np.where((tn <= tf) & (tn > near), tn, _INF)
 
     def surface(self, T_cw, p):

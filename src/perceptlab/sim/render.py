@@ -83,12 +83,17 @@ def render(
     rays = camera.rays
     zbuf = np.full((H, W), np.inf)
     owner = np.full((H, W), -1, np.int32)
+    xs, ys = rays[0, :, 0], rays[:, 0, 1]  # the grid rays are (xs[j], ys[i], 1)
     for idx, prim in enumerate(primitives):
         box = screen_bounds(prim.obb(), T_cw, camera, near)
         if box is None:
             continue
         y0, y1, x0, x1 = box
-        t = prim.intersect(T_cw, rays[y0:y1, x0:x1].reshape(-1, 3), near).reshape(y1 - y0, x1 - x0)
+        if hasattr(prim, "intersect_grid"):  # separable dot products: no (M, 3) rays
+            t = prim.intersect_grid(T_cw, xs[x0:x1], ys[y0:y1], near)
+        else:
+            d = rays[y0:y1, x0:x1].reshape(-1, 3)
+            t = prim.intersect(T_cw, d, near).reshape(y1 - y0, x1 - x0)
         zview, oview = zbuf[y0:y1, x0:x1], owner[y0:y1, x0:x1]
         win = t < zview
         np.copyto(zview, t, where=win)  # copyto-where beats boolean indexing here
@@ -96,21 +101,31 @@ def render(
 
     rgb = np.empty((H * W, 3), np.uint8)
     rgb[:] = background
-    instance = np.zeros(H * W, np.int32)
-    class_id = np.zeros(H * W, np.int32)
     light = T_cw[:3, :3] @ (np.asarray(light_dir, float) / np.linalg.norm(light_dir))
     flat_owner, flat_z, flat_rays = owner.reshape(-1), zbuf.reshape(-1), rays.reshape(-1, 3)
     hit = flat_owner >= 0
-    for idx in np.unique(flat_owner[hit]):
+    # One stable sort groups the pixels by owner (a radix sort on int16 keys), instead of
+    # one full-image comparison per visible primitive.
+    key = flat_owner.astype(np.int16 if len(primitives) < 2**15 - 1 else np.int32)
+    order = np.argsort(key, kind="stable")
+    counts = np.bincount(flat_owner + 1, minlength=len(primitives) + 1)
+    ends = np.cumsum(counts)
+    for idx in np.flatnonzero(counts[1:]):
+        pix = order[ends[idx] : ends[idx + 1]]
         prim = primitives[idx]
-        pix = np.flatnonzero(flat_owner == idx)
         p = flat_rays[pix] * flat_z[pix, None]
         normals, colors = prim.surface(T_cw, p)
-        shade = ambient + (1 - ambient) * np.abs(normals @ light)
-        rgb[pix] = np.clip(colors * shade[:, None], 0, 255).astype(np.uint8)
-        instance[pix] = prim.instance_id
-        class_id[pix] = prim.class_id
-    rgb, instance, class_id = rgb.reshape(H, W, 3), instance.reshape(H, W), class_id.reshape(H, W)
+        if normals.strides[0] == 0:  # a flat face: one shade for all its pixels
+            shade = ambient + (1 - ambient) * np.abs(normals[0] @ light)
+            if colors.strides[0] == 0:  # and one colour: a single RGB value
+                colors = colors[:1]
+        else:
+            shade = (ambient + (1 - ambient) * np.abs(normals @ light))[:, None]
+        rgb[pix] = np.clip(colors * shade, 0, 255).astype(np.uint8)
+    # Per-pixel ids through a lookup table indexed by owner + 1 (slot 0: background).
+    ids = np.array([(0, 0)] + [(q.instance_id, q.class_id) for q in primitives], np.int32)
+    instance, class_id = ids[owner + 1, 0], ids[owner + 1, 1]
+    rgb = rgb.reshape(H, W, 3)
     hit = hit.reshape(H, W)
     depth = np.where(hit, zbuf, 0.0).astype(np.float32)
     if max_range is not None:

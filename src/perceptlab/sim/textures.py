@@ -37,9 +37,13 @@ class Texture:
         h, w = self.image.shape[:2]
         if h == 1 and w == 1:
             return np.broadcast_to(self.image[0, 0], (np.size(u), 3))
-        iu = (np.floor(u * (w / self.size_m[0])).astype(np.int64)) % w
-        iv = (np.floor(v * (h / self.size_m[1])).astype(np.int64)) % h
-        return self.image[iv, iu]
+        iu = np.floor(u * (w / self.size_m[0])).astype(np.intp)
+        iv = np.floor(v * (h / self.size_m[1])).astype(np.intp)
+        iu %= w
+        iv %= h
+        iv *= w
+        iv += iu  # flat texel index: one row gather is cheaper than 2-D fancy indexing
+        return self.image.reshape(-1, 3).take(iv, axis=0)
 
 
 def solid(color) -> Texture:
