@@ -11,6 +11,7 @@ from sklearn.decomposition import TruncatedSVD
 from perceptlab.camera_pose import features as fx
 from perceptlab.camera_pose.experiment import (
     SET_RATIOS,
+    QuatHemisphere,
     TargetScaler,
     make_sets,
     physical_errors,
@@ -30,7 +31,8 @@ from perceptlab.camera_pose.models import (
     grid_shape,
     input_grid,
 )
-from perceptlab.camera_pose.pipeline import run_set
+from perceptlab.camera_pose.pipeline import _agent_epochs, _domain_gates, run_set
+from perceptlab.geometry import quat_canonical, rotmat_to_quat
 
 
 def test_grid_shape():
@@ -282,7 +284,16 @@ def test_pipeline_same_seed_same_metrics_and_learns():
         "ensemble_a",
         "ensemble_b",
     }
-    assert all(len(h) == 4 for h in r1["curves"].values())
+    # the agents get the combined model's optimiser steps: 40 fit rows -> 3 batches of 16,
+    # 20 per domain -> 2, so 4 * 3 / 2 = 6 epochs
+    n_fit = r1["n_train"] - r1["n_val"]
+    assert _agent_epochs(kw["train_cfg"], n_fit, n_fit // 2, "match") == 6
+    assert all(len(r1["curves"][k]) == 4 for k in ("single", "ensemble_a", "ensemble_b"))
+    assert len(r1["curves"]["agent_indoor"]) == len(r1["curves"]["agent_outdoor"]) == 6
+    # the routed agents are scored like every other CNN; the gate knows the domain
+    assert np.isfinite(r1["domain_agents"]["score"]["rmse"])
+    assert r1["domain_agents"]["score"]["rmse"] == r2["domain_agents"]["score"]["rmse"]
+    assert 0.8 < r1["domain_accuracy"] <= 1.0  # the toy domains overlap a little
     # holdout stacking: the combined model is untouched, the ensemble changes
     assert r3["single"]["score"]["rmse"] == r1["single"]["score"]["rmse"]
     assert r3["ensemble_b"]["score"]["rmse"] != r1["ensemble_b"]["score"]["rmse"]
@@ -439,3 +450,61 @@ def test_fast_path_choice_measures_parity(monkeypatch, tmp_path):
     # the precision is part of the cache key
     assert fx.weights_id(None, 0, bf16) == "random(seed=0)|bf16"
     assert fx.weights_id(None, 0) == "random(seed=0)"
+
+
+def _nadir_quats(n, rng):
+    """Cameras looking straight down (a few degrees of tilt), any heading: w is about 0."""
+    out = []
+    for h, t in zip(rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.1, 0.1, n)):
+        down = np.diag([1.0, -1.0, -1.0])  # camera z along world -z
+        ch, sh, ct, st = np.cos(h), np.sin(h), np.cos(t), np.sin(t)
+        yaw = np.array([[ch, -sh, 0], [sh, ch, 0], [0, 0, 1]])
+        tilt = np.array([[1, 0, 0], [0, ct, -st], [0, st, ct]])
+        out.append(rotmat_to_quat(yaw @ down @ tilt))
+    return np.array(out)
+
+
+def test_quat_hemisphere_keeps_nadir_headings_continuous():
+    rng = np.random.default_rng(0)
+    q = quat_canonical(_nadir_quats(400, rng))
+    d = np.array(["outdoor"] * 400)
+    h = QuatHemisphere().fit(q, d)
+    o = h.transform(q, d)
+    # same rotations: q and the result agree up to sign, and lie around the reference
+    np.testing.assert_allclose(np.abs(np.sum(o * q, axis=1)), 1.0, atol=1e-9)
+    assert np.all(o @ h.refs_["outdoor"] >= 0)
+
+    # the w >= 0 rule flips about half of the near-identical neighbours; the hemisphere
+    # flips only those near the cut, 90 degrees of heading from the reference
+    def flips(x):
+        nn = np.argsort(
+            np.linalg.norm(x[:, None, 1:3] - x[None, :, 1:3], axis=2)
+            + np.linalg.norm(np.abs(x[:, None]) - np.abs(x[None]), axis=2),
+            1,
+        )[:, 1]
+        return np.mean(np.sum(x * x[nn], axis=1) < 0)
+
+    assert flips(o) < 0.05 < 0.25 < flips(q)
+    # domains get their own reference
+    d2 = np.array(["indoor"] * 200 + ["outdoor"] * 200)
+    assert set(QuatHemisphere().fit(q, d2).refs_) == {"indoor", "outdoor"}
+
+
+def test_agent_epochs_match_the_combined_models_steps():
+    cfg = {"epochs": 40, "batch_size": 50}
+    assert _agent_epochs(cfg, 255, 128, "match") == 80  # 240 steps / 3 batches
+    assert _agent_epochs(cfg, 255, 64, "match") == 120  # 240 / 2
+    assert _agent_epochs(cfg, 255, 191, "match") == 60  # 240 / 4
+    assert _agent_epochs(cfg, 255, 128, "epochs") == 40
+    with pytest.raises(ValueError, match="agent_steps"):
+        _agent_epochs(cfg, 255, 128, "steps")
+
+
+def test_domain_gates_columns_follow_domains():
+    rng = np.random.default_rng(1)
+    X = np.concatenate([rng.normal(-3, 1, (30, 4)), rng.normal(3, 1, (30, 4))])
+    d = np.array(["outdoor"] * 30 + ["indoor"] * 30)
+    (p_fit, p_test), acc = _domain_gates(X, d, (X, X[:5] * 0 + 3.0), ["indoor"] * 5)
+    assert acc == 1.0 and p_fit.shape == (60, 2)
+    np.testing.assert_allclose(p_fit.sum(1), 1.0, atol=1e-6)
+    assert np.all(p_test[:, 0] > 0.9)  # column 0 is "indoor" (DOMAINS order)

@@ -36,6 +36,49 @@ def pose_targets(split) -> np.ndarray:
     return np.concatenate([quat_canonical(split.wpqr), split.xyz], axis=1).astype(np.float64)
 
 
+class QuatHemisphere:
+    """One sign per quaternion, chosen per domain against a reference fitted on training
+    poses: q -> sign(<q, ref_d>) q, so the quaternions of a domain lie in the hemisphere
+    around ``ref_d``, the principal axis of their scatter sum q q^T (Markley's average).
+
+    Why not w >= 0: a camera looking straight down (the Map's nadir views) is a half turn
+    about a horizontal axis, so w is about 0 and its sign is set by a few degrees of tilt;
+    the w >= 0 rule then flips (x, y, z) at random between neighbouring poses and no
+    regressor can learn them (median outdoor errors of ~90 degrees). The principal axis
+    keeps the flip for the poses farthest from the domain's average rotation. The sign
+    changes no rotation: angle errors are unchanged, only Eq. 1's 4 components are.
+    """
+
+    def fit(self, q, domains) -> QuatHemisphere:
+        q, domains = np.asarray(q, np.float64), np.asarray(domains)
+        self.refs_ = {}
+        for d in dict.fromkeys(domains.tolist()):
+            _, vecs = np.linalg.eigh(q[domains == d].T @ q[domains == d])
+            ref = vecs[:, -1]
+            self.refs_[d] = ref * (1.0 if ref[np.argmax(np.abs(ref))] > 0 else -1.0)
+        return self
+
+    def transform(self, q, domains) -> np.ndarray:
+        """(N, 4) w-first quaternions of rows labelled ``domains`` -> (N, 4), signs set."""
+        q, domains = np.array(q, np.float64), np.asarray(domains)
+        for d, ref in self.refs_.items():
+            m = domains == d
+            q[m] *= np.where(q[m] @ ref < 0, -1.0, 1.0)[:, None]
+        return q
+
+
+def orient_targets(y_fit, d_fit, *pairs) -> list[np.ndarray]:
+    """Pose targets (N, 7) with quaternion signs from a :class:`QuatHemisphere` fitted on
+    ``(y_fit, d_fit)``: returns ``[y_fit, *ys]`` for ``pairs`` = (y, domains), ..."""
+    h = QuatHemisphere().fit(y_fit[:, :4], d_fit)
+    out = []
+    for y, d in ((y_fit, d_fit), *pairs):
+        y = np.array(y, np.float64)
+        y[:, :4] = h.transform(y[:, :4], d)
+        out.append(y)
+    return out
+
+
 def set_counts(n_train: int, ratio: tuple[int, int]) -> tuple[int, int]:
     """Indoor and outdoor training counts for ``n_train`` images at ``ratio`` (e.g. 3:1)."""
     n_in = round(n_train * ratio[0] / sum(ratio))

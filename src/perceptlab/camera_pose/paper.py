@@ -38,8 +38,10 @@ PAPER_REFERENCE_33 = 2.501  # Table 2, [33], set 1
 PAPER_BEST_METHOD_B = 0.112012266  # section 3.3, Set 3
 
 MODELS = ("single", "ensemble_a", "ensemble_b")
+CNNS = ("single", "domain_agents", "ensemble_a", "ensemble_b")  # every CNN scored on test
 MODEL_NAMES = {
     "single": "combined-domain single model",
+    "domain_agents": "domain agents (routed by true domain)",
     "ensemble_a": "ensemble CNN (Method A)",
     "ensemble_b": "ensemble CNN (Method B)",
 }
@@ -54,6 +56,7 @@ def set_metrics(res: dict) -> dict:
         "single_model_rmse": res["single"]["score"]["rmse"],
         "ensemble_a_rmse": res["ensemble_a"]["score"]["rmse"],
         "ensemble_b_rmse": res["ensemble_b"]["score"]["rmse"],
+        "domain_agents_rmse": res["domain_agents"]["score"]["rmse"],
         "mean_baseline_rmse": res["baselines"]["mean"]["rmse"],
         "domain_mean_baseline_rmse": res["baselines"]["domain_mean"]["rmse"],
         "ridge_baseline_rmse": res["baselines"]["ridge"]["rmse"],
@@ -76,13 +79,13 @@ def set_metrics(res: dict) -> dict:
             k: res[m]["score"][k]
             for k in ("rmse", "rotation_rmse", "translation_rmse", "physical", "domains")
         }
-        for m in MODELS
+        for m in CNNS
     }
     out["physical_rmse"] = {m: res[m]["score"]["physical"] for m in MODELS}
     out["yardsticks"] = {
         b: {k: res["baselines"][b][k] for k in ("rmse", "physical", "domains")} for b in YARDSTICKS
     }
-    out["best_epochs"] = {m: res[m]["epochs"] for m in MODELS}
+    out["best_epochs"] = {m: res[m]["epochs"] for m in CNNS}
     return out
 
 
@@ -281,7 +284,7 @@ def yardstick_rows(runs_by_set: dict) -> list[dict]:
     median indoor / outdoor position (m) and orientation (deg) errors of seed 0."""
     rows = []
     for s, runs in runs_by_set.items():
-        for key in (*YARDSTICKS, *MODELS):
+        for key in (*YARDSTICKS, *CNNS):
             name = YARDSTICKS.get(key) or MODEL_NAMES[key]
             v = np.array(_rmse(runs, key))
             sc = runs[0]["baselines"][key] if key in YARDSTICKS else runs[0][key]["score"]
@@ -302,8 +305,9 @@ def yardstick_rows(runs_by_set: dict) -> list[dict]:
 
 
 def versus_ridge(runs_by_set: dict) -> list[dict]:
-    """Each CNN of seed 0 against its set's ridge yardstick: Eq. 1 and the four medians;
-    ``beats_ridge`` is True when it is at least as good on all five."""
+    """Each CNN against its set's ridge yardstick, per seed: Eq. 1 and the four medians;
+    ``beats_ridge`` is True when it is at least as good on all five (``on``) on every seed,
+    ``seeds`` the number of seeds that are."""
     out = []
     keys = [
         ("indoor", "median_translation_error_m"),
@@ -312,13 +316,17 @@ def versus_ridge(runs_by_set: dict) -> list[dict]:
         ("outdoor", "median_rotation_error_deg"),
     ]
     for s, runs in runs_by_set.items():
-        ridge = runs[0]["baselines"]["ridge"]
-        for m in MODELS:
-            sc = runs[0][m]["score"]
-            ok = [bool(sc["rmse"] <= ridge["rmse"])] + [
-                bool(sc["domains"][d][k] <= ridge["domains"][d][k]) for d, k in keys
-            ]
-            out.append({"set": s, "model": m, "beats_ridge": all(ok), "on": ok})
+        for m in CNNS:
+            per_seed = []
+            for r in runs:
+                sc, ridge = r[m]["score"], r["baselines"]["ridge"]
+                per_seed.append(
+                    [bool(sc["rmse"] <= ridge["rmse"])]
+                    + [bool(sc["domains"][d][k] <= ridge["domains"][d][k]) for d, k in keys]
+                )
+            on = [all(col) for col in zip(*per_seed)]
+            n_ok = sum(all(p) for p in per_seed)
+            out.append({"set": s, "model": m, "beats_ridge": all(on), "on": on, "seeds": n_ok})
     return out
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from sklearn.linear_model import RidgeCV
+from sklearn.linear_model import LogisticRegression, RidgeCV
 
 from perceptlab.camera_pose.experiment import (
     DOMAINS,
@@ -17,6 +17,7 @@ from perceptlab.camera_pose.experiment import (
     ckpt,
     config_name,
     config_tag,
+    orient_targets,
     predict,
     score,
     split_validation,
@@ -40,6 +41,22 @@ def _agent_features(agent, X):
     with torch.no_grad():
         out, hid = agent(torch.as_tensor(X), return_hidden=True)
     return out.numpy(), hid.numpy()
+
+
+def _domain_gates(X, d, Xs, d_test):
+    """P(domain | LSA vector) from a logistic regression fitted on (X, d): one (N, n_domains)
+    array per array in ``Xs`` (columns in DOMAINS order), and the accuracy on the last
+    one against ``d_test``.
+
+    Why: an agent trained on one domain answers with a plausible pose of that domain
+    for an image of the other, so the 7 x 2 outputs of Method A do not say which row is
+    right (a logistic regression on them tells the domain of only ~2/3 of the test
+    images); the LSA vector says it at once.
+    """
+    clf = LogisticRegression(max_iter=2000).fit(X, d)
+    cols = [list(clf.classes_).index(dom) for dom in DOMAINS]
+    probs = [clf.predict_proba(x)[:, cols].astype(np.float32) for x in Xs]
+    return probs, float(np.mean(clf.predict(Xs[-1]) == np.asarray(d_test)))
 
 
 def _standardise(train, *others):
@@ -73,6 +90,11 @@ def run_set(
     layout: str = "grid",
     pooling: str = "max",
     agent_configs: dict | None = None,
+    quat_sign: str = "hemisphere",
+    agent_steps: str = "match",
+    relation_units: str = "set",
+    relation_noise: float | None = 0.0,
+    relation_gate: str = "domain",
 ) -> dict:
     """Train and score every model of one training set.
 
@@ -87,9 +109,18 @@ def run_set(
     agents' over-confident training-set outputs) or ``"holdout"`` (each domain's training
     images are halved: the agents learn from one half, the relationship agent from the
     agents' outputs on the other half). ``agent_configs``: one agent configuration per
-    domain instead of ``agent_sweep``. ``seed`` sets the validation part, the initial
+    domain instead of ``agent_sweep``. ``quat_sign``: ``"hemisphere"`` (quaternion signs
+    per domain around the training poses' principal axis, :class:`QuatHemisphere`) or
+    ``"w_positive"``. ``agent_steps``: ``"match"`` (each agent gets the combined model's
+    number of optimiser steps) or ``"epochs"`` (its epochs). ``relation_units``: Method
+    A's rows in the set's units (``"set"``) or the agents' own (``"agent"``, then
+    standardised). ``relation_noise``: the relationship agent's input noise (None: the
+    train_cfg's). ``relation_gate``: ``"domain"`` weights each agent's row by the
+    probability that the image is of that agent's domain (:func:`_domain_gates`, not in
+    the paper) or ``"none"`` (the paper's). ``seed`` sets the validation part, the initial
     weights, the batch order and the input noise. Returns LSA, per-config and per-model
-    scores (see :func:`experiment.score`), the yardsticks, the training curves of the
+    scores (see :func:`experiment.score`; ``domain_agents``: each test image predicted by
+    its own domain's agent), the yardsticks, the training curves of the
     chosen models (``curves``) and the best model's name.
     """
     kw = dict(locals())
@@ -122,6 +153,11 @@ def _run_set(
     layout,
     pooling,
     agent_configs,
+    quat_sign,
+    agent_steps,
+    relation_units,
+    relation_noise,
+    relation_gate,
 ):
     if stacking not in ("in_sample", "holdout"):
         raise ValueError(f"stacking must be 'in_sample' or 'holdout', got {stacking!r}")
@@ -129,12 +165,17 @@ def _run_set(
     rng = np.random.default_rng(seed)
     val = split_validation(d_tr, val_frac, rng)
     fit_ = ~val
+    if quat_sign == "hemisphere":  # see QuatHemisphere: w >= 0 is arbitrary for nadir views
+        _, y_tr, y_te = orient_targets(y_tr[fit_], d_tr[fit_], (y_tr, d_tr), (y_te, d_te))
+    elif quat_sign != "w_positive":
+        raise ValueError(f"quat_sign must be 'hemisphere' or 'w_positive', got {quat_sign!r}")
     lsa = LSA(n_components).fit(F_tr[fit_])
     grid = input_grid(n_components, layout)
     X_fit, X_val, X_te = (lsa.transform(F) for F in (F_tr[fit_], F_tr[val], F_te))
     scaler = TargetScaler().fit(y_tr[fit_])
     s_fit, s_val, s_te = (scaler.transform(y) for y in (y_tr[fit_], y_tr[val], y_te))
     tag = dict(set=name, data=data_tag, k=n_components, layout=layout, seed=seed, **train_cfg)
+    tag.update(quat_sign=quat_sign)
     # rows of the fit part the agents learn from; the relationship agent learns from `rel`
     if stacking == "holdout":
         agent_rows = split_validation(d_tr[fit_], 0.5, np.random.default_rng(seed + 7))
@@ -143,11 +184,13 @@ def _run_set(
     else:
         agent_rows = rel_rows = np.ones(int(fit_.sum()), bool)
 
-    def train(model_cls, args, X, y, Xv, yv, label, cfg):
+    def train(model_cls, args, X, y, Xv, yv, label, cfg, epochs=None, **over):
         torch.manual_seed(seed)  # the initial weights depend on the seed only
         cfg = {"pooling": pooling, **cfg}
         model = model_cls(*args, **cfg)
-        cdir = ckpt(checkpoint_root, name, f"{label}_{config_tag(**tag, label=label, **cfg)}")
+        tc = {**train_cfg, "epochs": epochs or train_cfg["epochs"], **over}
+        key = {**tag, **tc}  # an agent's own epochs, the relationship agent's noise
+        cdir = ckpt(checkpoint_root, name, f"{label}_{config_tag(**key, label=label, **cfg)}")
         return train_regressor(
             model,
             X,
@@ -158,7 +201,7 @@ def _run_set(
             checkpoint_dir=cdir,
             progress=progress,
             desc=f"{name} {label}",
-            **train_cfg,
+            **tc,
         )
 
     def scored(pred_std):
@@ -206,10 +249,11 @@ def _run_set(
             best_val, res["single"] = entry["val_rmse"], entry
     res["curves"]["single"] = res["single"]["history"]
     # --- domain-specific agents (section 2.1.2), each on its own domain only
-    agents = {}
+    agents, dscales = {}, {}
+    routed, routed_val = np.zeros_like(s_te), np.zeros_like(s_val)
     for dom in DOMAINS:
         m_fit, m_val = (d_tr[fit_] == dom) & agent_rows, d_tr[val] == dom
-        dscale = TargetScaler().fit(y_tr[fit_][m_fit])
+        dscale = dscales[dom] = TargetScaler().fit(y_tr[fit_][m_fit])
         best = None
         for cfg in agent_sweep if agent_configs is None else [agent_configs[dom]]:
             r = train(
@@ -221,6 +265,7 @@ def _run_set(
                 dscale.transform(y_tr[val][m_val]),
                 f"agent_{dom}",
                 cfg,
+                _agent_epochs(train_cfg, int(fit_.sum()), int(m_fit.sum()), agent_steps),
             )
             if best is None or r.val_rmse < best[0]:
                 best = (r.val_rmse, r.model, cfg, r)
@@ -235,17 +280,48 @@ def _run_set(
             },
         }
         res["curves"][f"agent_{dom}"] = best[3].history
+        # the agents routed by the true domain, in the set's units (not in the paper: what
+        # the relationship agent should at least match, and each agent's test score)
+        m_te = d_te == dom
+        routed[m_te] = scaler.transform(dscale.inverse(predict(agents[dom], X_te[m_te])))
+        routed_val[m_val] = scaler.transform(dscale.inverse(predict(agents[dom], X_val[m_val])))
+    res["domain_agents"] = {
+        "val_rmse": pose_rmse_eq1(s_val[:, :4], routed_val[:, :4], s_val[:, 4:], routed_val[:, 4:])[
+            "average_rmse"
+        ],
+        "epochs": {d: res["agents"][d]["epochs"] for d in DOMAINS},
+        "score": scored(routed),
+    }
     # --- domain-relationship agent on Methods A and B
     feats = {
         k: [_agent_features(agents[d], X) for d in DOMAINS]
         for k, X in (("fit", X_fit[rel_rows]), ("val", X_val), ("test", X_te))
     }
+    gates = None
+    if relation_gate == "domain":
+        gates, res["domain_accuracy"] = _domain_gates(
+            X_fit[rel_rows], d_tr[fit_][rel_rows], (X_fit[rel_rows], X_val, X_te), d_te
+        )
+    elif relation_gate != "none":
+        raise ValueError(f"relation_gate must be 'none' or 'domain', got {relation_gate!r}")
+    if relation_units == "set":
+        # each agent's 7 outputs in the set's units: the right agent's row is then already
+        # the target, so the relationship agent has to learn which row to trust, not also
+        # two affine maps whose indoor part spans 1 % of the pooled translation scale
+        feats = {
+            k: [(scaler.transform(dscales[d].inverse(o)), h) for d, (o, h) in zip(DOMAINS, f)]
+            for k, f in feats.items()
+        }
     for method, arrange, idx in (
         ("ensemble_a", arrange_method_a, 0),
         ("ensemble_b", arrange_method_b, 1),
     ):
         A = [arrange([f[idx] for f in feats[k]]).numpy() for k in ("fit", "val", "test")]
-        A_fit, A_val, A_te = _standardise(*A)
+        A_fit, A_val, A_te = (
+            A if method == "ensemble_a" and relation_units == "set" else (_standardise(*A))
+        )
+        if gates is not None:  # each agent's row weighted by P(image is of its domain)
+            A_fit, A_val, A_te = (a * g[:, :, None] for a, g in zip((A_fit, A_val, A_te), gates))
         r = train(
             DomainRelationshipAgent,
             (len(DOMAINS), A_fit.shape[2]),
@@ -255,6 +331,7 @@ def _run_set(
             s_val,
             method,
             relation_cfg,
+            **({} if relation_noise is None else {"input_noise": relation_noise}),
         )
         res[method] = {
             "val_rmse": r.val_rmse,
@@ -270,6 +347,19 @@ def _run_set(
     }
     res["best_model"] = min(vals, key=vals.get)
     return res
+
+
+def _agent_epochs(train_cfg: dict, n_pooled: int, n_agent: int, rule: str) -> int:
+    """Epochs of a domain agent: ``"epochs"`` the combined model's; ``"match"`` as many as
+    give it the combined model's number of optimiser steps (an agent sees 1/4 to 3/4 of
+    the images, so at equal epochs it took 1/4 to 3/4 of the steps and stopped early)."""
+    if rule == "epochs":
+        return train_cfg["epochs"]
+    if rule != "match":
+        raise ValueError(f"agent_steps must be 'match' or 'epochs', got {rule!r}")
+    bs = train_cfg["batch_size"]
+    steps = train_cfg["epochs"] * -(-n_pooled // bs)
+    return max(1, -(-steps // -(-n_agent // bs)))
 
 
 def run_seeds(name, *args, seeds: int, combined_sweep, agent_sweep, seed: int = 0, **kw):
@@ -299,6 +389,7 @@ def compare_layouts(
     d_tr,
     F_te,
     y_te,
+    d_te,
     *,
     n_components,
     config,
@@ -315,6 +406,8 @@ def compare_layouts(
     keeps a network at the mean predictor."""
     d_tr = np.asarray(d_tr)
     val = split_validation(d_tr, val_frac, np.random.default_rng(seed))
+    d_te = np.asarray(d_te)
+    _, y_tr, y_te = orient_targets(y_tr[~val], d_tr[~val], (y_tr, d_tr), (y_te, d_te))
     lsa = LSA(n_components).fit(F_tr[~val])
     X_fit, X_val, X_te = (lsa.transform(F) for F in (F_tr[~val], F_tr[val], F_te))
     scaler = TargetScaler().fit(y_tr[~val])
