@@ -6,13 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from perceptlab.person.batches import MixedLoader
+from perceptlab.person.batches import MixedLoader, labelled
 from perceptlab.person.evaluation import (
     best_threshold,
     detection_curve,
     dropout_sampling,
     own_best_epoch,
+    predict,
     rank_sum_epoch,
+    task_metrics,
 )
 from perceptlab.person.training import TrainConfig, epoch_model, split_metrics, train_person_net
 
@@ -114,6 +116,20 @@ def test_single_task_selects_its_own_metric():
     r = train_person_net(_cfg(tasks=("orientation",), epochs=2), _data(), _data())
     assert set(r.val) == {"orientation_mae_deg"}
     assert r.best_epoch == own_best_epoch(r.history, "orientation")
+
+
+def test_evaluation_on_labelled_rows_and_logged_threshold():
+    d = _data(36)
+    ori = labelled(d, ("orientation",))
+    assert len(ori["x"]) == int((~torch.isnan(d["orientation"])).sum())
+    assert labelled(d, ("person", "orientation")) is d  # every row has a person label
+    r = train_person_net(_cfg(tasks=("orientation",), epochs=2), d, d)
+    # the orientation-labelled rows alone give the whole split's metric
+    assert split_metrics(r, d) == task_metrics(predict(r.model, d), d)
+    t = train_person_net(_cfg(epochs=3), d, d)
+    # the threshold logged at the chosen epoch is the one a second pass would choose
+    again = best_threshold(predict(t.model, d)["person_prob"], d["person"].numpy())
+    assert t.threshold == again == t.history[t.best_epoch]["person_threshold"]
 
 
 def test_rank_sum_epoch_known_answer():

@@ -94,6 +94,19 @@ def task_mask(data: dict[str, torch.Tensor], task: str) -> torch.Tensor:
     raise ValueError(f"unknown task {task!r}")
 
 
+def labelled(data: dict[str, torch.Tensor], tasks) -> dict[str, torch.Tensor]:
+    """The rows of a stacked split labelled for at least one of ``tasks`` (the split
+    itself when every row is). A net's metrics read only the rows labelled for its heads,
+    so evaluating a single-task orientation or posture net on this subset gives the same
+    numbers as on the whole split, without the forward passes on rows it cannot score."""
+    useful = torch.zeros(len(data["x"]), dtype=torch.bool)
+    for t in tasks:
+        useful |= task_mask(data, t)
+    if bool(useful.all()):
+        return data
+    return subset(data, torch.nonzero(useful).ravel())
+
+
 def subset(data: dict[str, torch.Tensor], idx) -> dict[str, torch.Tensor]:
     """The rows ``idx`` of every tensor of a stacked split (a dict of equally long tensors)."""
     idx = torch.as_tensor(idx)

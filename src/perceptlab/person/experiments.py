@@ -236,13 +236,24 @@ def best_epoch_rule(result: TrainResult, test_data, device="cpu") -> dict:
 # --------------------------------------------------------------------------- notebook helpers
 
 
-def seed_runs(cfg: TrainConfig, cache: SplitCache, seeds, ckpt=None, device="cpu") -> dict:
-    """``cfg`` trained once per seed: {seed: test metrics + "budget"} (the seed spread)."""
-    out = {}
-    for s in tqdm(list(seeds), desc="seeds"):
-        res, m = run_one(replace(cfg, seed=int(s)), cache, ckpt, device)
-        out[int(s)] = {**m, "budget": res.budget}
-    return out
+def final_runs(
+    cfg: TrainConfig, cache: SplitCache, seeds, ckpt=None, device="cpu"
+) -> tuple[TrainResult, dict]:
+    """The chosen configuration ``cfg`` trained at its full budget once per seed.
+
+    Returns (the first seed's run, kept for export and the later analyses; {seed: test
+    metrics + "budget"}, whose spread is the noise of one run). A seed whose run equals a
+    grid point already trained (same :meth:`TrainConfig.key`) resumes from that point's
+    checkpoint instead of training again."""
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("final_runs: no seeds")
+    first, out = None, {}
+    for s in tqdm(seeds, desc="chosen configuration, per seed"):
+        res, m = run_one(replace(cfg, seed=s), cache, ckpt, device)
+        out[s] = {**m, "budget": res.budget}
+        first = res if first is None else first
+    return first, out
 
 
 def budgets(tree, path: str = "") -> list[dict]:

@@ -354,8 +354,13 @@ def check_claims(
     best_epoch: dict,
     rhos: dict,
     targets,
+    triple_probe: dict | None = None,
 ) -> list[dict]:
-    """Every claim of notebook 04, from its results (see each claim function)."""
+    """Every claim of notebook 04, from its results (see each claim function).
+
+    ``triple``: the chosen triple-task net at its full budget; ``triple_probe``: the grid
+    run of the same weights, at the steps of the automatic weighting runs, which DWA is
+    compared with (equal steps; None: ``triple``)."""
     key_o, key_p = "orientation_mae_deg", "posture_bacc"
     s = single[backbone]
     best_dual_p = max(m[key_p] for m in dual.values()) if dual else None
@@ -385,7 +390,7 @@ def check_claims(
         best_backbone_claim(single),
         gradnorm_claim(weighting["gradnorm"]),
         uncertainty_weight_claim(uw[-1] if uw else None),
-        dwa_claim(weighting["dwa"], triple),
+        dwa_claim(weighting["dwa"], triple if triple_probe is None else triple_probe),
         dropout_claim(rhos),
         epoch_rule_claim(best_epoch),
     ]

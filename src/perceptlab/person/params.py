@@ -2,9 +2,13 @@
 
 The full-profile budget is sized for about 25 minutes on two CPU cores with the bf16
 fast path: every DONet single-task run gets ``epochs x steps_per_epoch`` = 500 optimizer
-steps, every multi-task run ``mt_epochs x steps_per_epoch`` = 300, at ``batch_size``
-32; the torchvision backbones of Table I get a short budget (``big_epochs``), which is
-reported beside their numbers.
+steps, and so does the chosen triple-task configuration with each of its seeds
+(``triple_epochs``): the paper's point is that one three-head net costs about one
+single-task net, so the fair comparison gives both the same steps. The loss-weight grids
+and the automatic weightings are probes at ``mt_epochs x steps_per_epoch`` = 300 steps
+(the weighting runs are compared with the grid run of the same steps); all at
+``batch_size`` 32. The torchvision backbones of Table I get a short budget
+(``big_epochs``), which is reported beside their numbers.
 """
 
 from __future__ import annotations
@@ -90,7 +94,16 @@ DECLARED = Params(
         kind="int",
         lo=1,
         hi=200,
-        help="epochs of every multi-task run (full: 300 steps)",
+        help="epochs of the dual / triple loss-weight grids (probes; full: 300 steps)",
+    ),
+    Param(
+        "triple_epochs",
+        {"tiny": 2, "full": 5},
+        kind="int",
+        lo=1,
+        hi=200,
+        help="epochs of the chosen triple-task configuration and its seeds (full: 500 "
+        "steps, the single-task budget)",
     ),
     Param(
         "big_epochs",
@@ -196,6 +209,8 @@ def budget_steps(S) -> dict[str, int]:
     return {
         "single": S.epochs * S.steps_per_epoch,
         "multi": S.mt_epochs * S.steps_per_epoch,
+        "triple": S.triple_epochs * S.steps_per_epoch,
+        "weighting": S.weighting_epochs * S.steps_per_epoch,
         "big": S.big_epochs * S.big_steps,
     }
 
@@ -204,7 +219,9 @@ def budget_note(S) -> str:
     """One sentence on the budget, for the run's notes."""
     st = budget_steps(S)
     return (
-        f"budget: {st['single']} steps per single-task run of {S.mt_backbone}, {st['multi']} "
-        f"per multi-task run, {st['big']} per other Table I run, batch {S.batch_size}; "
+        f"budget: {st['single']} steps per single-task run of {S.mt_backbone}, {st['triple']} "
+        f"per seed of the chosen triple-task net, {st['multi']} per loss-weight grid "
+        f"point, {st['weighting']} per automatic weighting run, {st['big']} per other "
+        f"Table I run, batch {S.batch_size}; "
         f"torchvision nets at {S.tv_input}x{S.tv_input} (the paper: 224x224, up to 200 epochs)"
     )

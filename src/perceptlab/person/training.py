@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from perceptlab.accel import resolve
-from perceptlab.person.batches import MixedLoader, subset, task_mask
+from perceptlab.person.batches import MixedLoader, labelled, subset, task_mask
 from perceptlab.person.evaluation import (
     TASK_METRIC,
     best_threshold,
@@ -167,9 +167,16 @@ def train_person_net(
 
     step = weighting_step_fn(weighting, losses_of, lambda m: m.shared_parameters())
 
+    # validation reads only the rows the heads can be scored on (same metrics, fewer passes)
+    val_data = labelled(val_data, tasks)
+
     def evaluate(m, val, dev):
         pred = predict(m, val, dev, fast=fast)
-        return {f"val_{k}": v for k, v in task_metrics(pred, val).items()}
+        out = {f"val_{k}": v for k, v in task_metrics(pred, val).items()}
+        if "person_prob" in pred:  # the epoch's F1-best threshold, so the chosen epoch needs
+            # no second pass over validation (no "val_" prefix: it is not ranked)
+            out["person_threshold"] = best_threshold(pred["person_prob"], val["person"].numpy())
+        return out
 
     if len(tasks) == 1:
         key, mode = TASK_METRIC[tasks[0]]
@@ -201,8 +208,10 @@ def train_person_net(
     )
     thr = 0.5
     if "person" in tasks:
-        val_pred = predict(res.model, val_data, device, fast=fast)
-        thr = best_threshold(val_pred["person_prob"], val_data["person"].numpy())
+        thr = res.history[res.best_epoch].get("person_threshold")
+        if thr is None:  # a checkpoint written before the threshold was logged
+            val_pred = predict(res.model, val_data, device, fast=fast)
+            thr = best_threshold(val_pred["person_prob"], val_data["person"].numpy())
     val = {k[4:]: v for k, v in res.history[res.best_epoch].items() if k.startswith("val_")}
     steps = cfg.epochs * per_epoch
     seconds = float(sum(h.get("seconds", 0.0) for h in res.history))
@@ -219,6 +228,7 @@ def train_person_net(
 def split_metrics(result: TrainResult, test_data, device: str = "cpu") -> dict[str, float]:
     """The three metrics on the test split, person F1 at the validation threshold."""
     fast = resolve(result.config.precision, device=device, model=result.model)
+    test_data = labelled(test_data, result.config.tasks)
     pred = predict(result.model, test_data, device, fast=fast)
     return task_metrics(pred, test_data, result.threshold)
 
