@@ -452,10 +452,10 @@ def test_fast_path_choice_measures_parity(monkeypatch, tmp_path):
     assert fx.weights_id(None, 0) == "random(seed=0)"
 
 
-def _nadir_quats(n, rng):
-    """Cameras looking straight down (a few degrees of tilt), any heading: w is about 0."""
+def _nadir_quats(headings, tilts):
+    """Cameras looking straight down with a small tilt (rad) and any heading: w is about 0."""
     out = []
-    for h, t in zip(rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.1, 0.1, n)):
+    for h, t in zip(headings, tilts):
         down = np.diag([1.0, -1.0, -1.0])  # camera z along world -z
         ch, sh, ct, st = np.cos(h), np.sin(h), np.cos(t), np.sin(t)
         yaw = np.array([[ch, -sh, 0], [sh, ch, 0], [0, 0, 1]])
@@ -466,23 +466,21 @@ def _nadir_quats(n, rng):
 
 def test_quat_hemisphere_keeps_nadir_headings_continuous():
     rng = np.random.default_rng(0)
-    q = quat_canonical(_nadir_quats(400, rng))
+    # pairs of nearly the same nadir view: headings 0.01 rad apart, independent small tilts
+    h = np.repeat(rng.uniform(-np.pi, np.pi, 200), 2) + np.tile([0.0, 0.01], 200)
+    q = quat_canonical(_nadir_quats(h, rng.uniform(-0.1, 0.1, 400)))
     d = np.array(["outdoor"] * 400)
-    h = QuatHemisphere().fit(q, d)
-    o = h.transform(q, d)
+    hemi = QuatHemisphere().fit(q, d)
+    o = hemi.transform(q, d)
     # same rotations: q and the result agree up to sign, and lie around the reference
     np.testing.assert_allclose(np.abs(np.sum(o * q, axis=1)), 1.0, atol=1e-9)
-    assert np.all(o @ h.refs_["outdoor"] >= 0)
+    assert np.all(o @ hemi.refs_["outdoor"] >= 0)
 
-    # the w >= 0 rule flips about half of the near-identical neighbours; the hemisphere
-    # flips only those near the cut, 90 degrees of heading from the reference
+    # the w >= 0 rule gives about half of the near-identical pairs opposite signs (the sign
+    # of w follows the tilt); the hemisphere splits only pairs at its cut, 90 degrees of
+    # heading away from the reference
     def flips(x):
-        nn = np.argsort(
-            np.linalg.norm(x[:, None, 1:3] - x[None, :, 1:3], axis=2)
-            + np.linalg.norm(np.abs(x[:, None]) - np.abs(x[None]), axis=2),
-            1,
-        )[:, 1]
-        return np.mean(np.sum(x * x[nn], axis=1) < 0)
+        return np.mean(np.sum(x[0::2] * x[1::2], axis=1) < 0)
 
     assert flips(o) < 0.05 < 0.25 < flips(q)
     # domains get their own reference
