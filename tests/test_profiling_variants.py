@@ -98,6 +98,30 @@ def test_compare_variants_reports_failures_skips_and_metric_change():
     assert len(calls) == 2  # evaluated once per variant that ran
 
 
+def test_emulated_bf16_is_timed_but_not_scored(monkeypatch):
+    torch.manual_seed(0)
+    model, x, calls = TwoHead(), torch.randn(3, 1, 10, 10), []
+
+    def evaluate(runner):
+        calls.append(runner)
+        return {"mean_a": float(pv.flatten_outputs(runner(x))[0].mean())}
+
+    def run(**kw):
+        calls.clear()
+        return pv.compare_variants(
+            model, x, ("bf16_autocast",), warmup=0, repeats=1, evaluate=evaluate, **kw
+        )
+
+    monkeypatch.setattr(pv.accel, "cpu_bf16_support", lambda: None)  # an AVX2-only CPU
+    bf = run()["bf16_autocast"]
+    assert len(calls) == 1 and bf["metrics"] == {} and "no native bf16" in bf["not_scored"]
+    assert bf["speedup"] > 0 and bf["max_abs_diff"] < 0.1
+    assert run(score_emulated_bf16=True)["bf16_autocast"]["metrics"] and len(calls) == 2
+    monkeypatch.setattr(pv.accel, "cpu_bf16_support", lambda: "amx_bf16")
+    bf = run()["bf16_autocast"]
+    assert len(calls) == 2 and "not_scored" not in bf and bf["metrics"]
+
+
 def test_compare_variants_failure_inside_a_variant_is_reported():
     class NoBF16(TwoHead):
         def forward(self, x):

@@ -276,6 +276,7 @@ def results_table(m: dict, *, batch: int, all_threads: int, ratio_threads: int) 
             note = (
                 res.get("failed")
                 or res.get("skipped")
+                or res.get("not_scored")
                 or "metric change: "
                 + (
                     ", ".join(f"{k} {d:+.4f}" for k, d in change.items())

@@ -248,6 +248,7 @@ def compare_variants(
     device: str = "cpu",
     evaluate: Callable[[Callable], Mapping[str, float]] | None = None,
     skip: Mapping[str, str] | None = None,
+    score_emulated_bf16: bool = False,
 ) -> dict[str, dict]:
     """Time each variant of ``model`` on ``example`` and compare it with eager fp32.
 
@@ -258,6 +259,11 @@ def compare_variants(
     ``evaluate(runner) -> {metric: value}`` scores a runner on the task's test split (the
     notebook supplies it); the change is ``variant - eager``. ``skip`` maps a variant to
     the reason it is not run (e.g. compile time on profile tiny); it is reported as such.
+    On a CPU without native bf16 (:func:`perceptlab.accel.cpu_bf16_support` is None)
+    ``bf16_autocast`` is timed and its output deviation reported, but not scored on the
+    test split unless ``score_emulated_bf16`` (``not_scored`` says why): emulated bf16 runs
+    about 20x slower than fp32 there, so scoring it would cost most of the chapter's time
+    and guard a path the fast path never takes on that CPU.
 
     Returns ``{variant: {median_ms, iqr_ms, speedup (eager ms / variant ms), max_abs_diff
     (largest output deviation from eager on ``example``), prepare_s, metrics,
@@ -294,8 +300,11 @@ def compare_variants(
         if name not in ready:
             continue
         runner, out, prepare_s = ready[name]
+        speedup = ref_ms / lat[name]["median_ms"]
+        too_slow = name == "bf16_autocast" and device == "cpu" and not score_emulated_bf16
+        too_slow = too_slow and accel.cpu_bf16_support() is None  # a machine fact, not a timing
         try:
-            metrics = dict(evaluate(runner)) if evaluate is not None else {}
+            metrics = dict(evaluate(runner)) if evaluate is not None and not too_slow else {}
         except Exception as exc:
             if name == "eager_fp32":
                 raise
@@ -308,7 +317,7 @@ def compare_variants(
             "prepare_s": prepare_s,
             "threads": lat[name]["threads"],
             "metrics": metrics,
-            "speedup": ref_ms / lat[name]["median_ms"],
+            "speedup": speedup,
             "max_abs_diff": max(
                 float((a - b).abs().max()) if a.numel() else 0.0
                 for a, b in zip(out, ref_out, strict=True)
@@ -317,4 +326,9 @@ def compare_variants(
                 k: float(v) - float(ref_metrics[k]) for k, v in metrics.items() if k in ref_metrics
             },
         }
+        if too_slow and evaluate is not None:
+            results[name]["not_scored"] = (
+                f"not scored: this CPU has no native bf16 ({speedup:.3f}x eager), so the fast "
+                "path never uses it here; output deviation in max_abs_diff"
+            )
     return {name: results[name] for name in names}
