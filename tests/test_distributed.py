@@ -266,7 +266,9 @@ def test_two_processes_give_the_one_process_loss_curve(runs):
     # conv + BN net shows the same growth at 3e-8, 7e-7, 7e-6, and the layer alone
     # matches to 1e-5: test_cpu_sync_batchnorm_is_batchnorm_over_the_global_batch)
     one = curve(_donet_without_dropout, data)
-    np.testing.assert_allclose(two["donet"][0], one[0], rtol=1e-2)
+    # (first-epoch gap: 0.3 % on an AMX Xeon, 1.6 % on an AVX2-only EPYC, whose kernels
+    # round differently)
+    np.testing.assert_allclose(two["donet"][0], one[0], rtol=3e-2)
     np.testing.assert_allclose(two["donet"], one, rtol=0.1)
     assert two["mlp"][-1] < two["mlp"][0]
 

@@ -9,6 +9,8 @@ import math
 
 import pytest
 
+from perceptlab.accel import cpu_bf16_support
+
 NB = "05_latency_profiling"
 
 
@@ -112,6 +114,10 @@ def test_optimisations_reported_or_failed_with_reason(record):
         for name, res in per.items():
             if "speedup" in res:
                 assert _pos(res["speedup"]) and res["max_abs_diff"] >= 0, (model, name)
+                if "not_scored" in res:  # emulated bf16 only: timed, its deviation reported
+                    assert name == "bf16_autocast" and res["metrics"] == {}, (model, name)
+                    assert cpu_bf16_support() is None and "no native bf16" in res["not_scored"]
+                    continue
                 assert res["metrics"], f"{model}/{name} was not scored on a test split"
                 assert set(res["metric_change"]) == set(res["metrics"])
             else:
