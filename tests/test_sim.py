@@ -17,6 +17,7 @@ from perceptlab.sim import (
     sensors,
 )
 from perceptlab.sim import textures as tx
+from perceptlab.sim.bench import PerRay
 from perceptlab.sim.body import (
     COCO17,
     OPENPOSE18,
@@ -218,24 +219,6 @@ def test_notebook00_table_and_width_knob():
         DECLARED.resolve("tiny", {"width": 16})
 
 
-class _PerPixel:
-    """A primitive seen through the generic interface only: no ``intersect_grid`` and
-    materialised (non-broadcast) surface arrays, so ``render`` takes its per-ray path."""
-
-    def __init__(self, prim):
-        self.prim, self.instance_id, self.class_id = prim, prim.instance_id, prim.class_id
-
-    def obb(self):
-        return self.prim.obb()
-
-    def intersect(self, T_cw, d, near):
-        return self.prim.intersect(T_cw, d, near)
-
-    def surface(self, T_cw, p):
-        normals, colors = self.prim.surface(T_cw, p)
-        return np.array(normals), np.array(colors)
-
-
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_grid_ray_test_equals_the_per_ray_test(seed):
     rng = np.random.default_rng(seed)
@@ -260,7 +243,7 @@ def test_fast_render_is_bit_identical_to_the_generic_path(seed):
     prims = [*prims, Sphere(ahead, 0.3, instance_id=77, class_id=3)]
     cam = PinholeCamera.from_fov(160, 120, 70)
     fast = render(prims, cam, T, max_range=5.0)
-    slow = render([_PerPixel(p) for p in prims], cam, T, max_range=5.0)
+    slow = render([PerRay(p) for p in prims], cam, T, max_range=5.0)
     for name in ("rgb", "depth", "instance", "class_id"):
         assert getattr(fast, name).dtype == getattr(slow, name).dtype, name
     # Unchanged to within quantisation: the same owner per pixel, and the same colour and

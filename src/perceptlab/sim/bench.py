@@ -17,8 +17,10 @@ from perceptlab.sim.render import render
 from perceptlab.sim.scenes import benchmark_room
 
 
-class _PerRay:
-    """A primitive without ``intersect_grid`` and with materialised surface arrays."""
+class PerRay:
+    """A primitive seen through the generic interface only: no ``intersect_grid`` and
+    materialised (non-broadcast) surface arrays, so :func:`~perceptlab.sim.render.render`
+    takes its per-ray path. The baseline of this bench and of the renderer's tests."""
 
     def __init__(self, prim):
         self.prim, self.instance_id, self.class_id = prim, prim.instance_id, prim.class_id
@@ -56,7 +58,7 @@ def run(quick: bool = False) -> dict:
     repeats = 5 if quick else 30
     with threadpool_limits(1):  # one thread: a per-core figure, comparable across machines
         fast = _median_s(prims, cam, T_cw, repeats)
-        per_ray = _median_s([_PerRay(p) for p in prims], cam, T_cw, repeats)
+        per_ray = _median_s([PerRay(p) for p in prims], cam, T_cw, repeats)
     return {
         "render_320x240_fps": round(1.0 / fast, 1),
         "render_320x240_median_ms": round(1e3 * fast, 2),
