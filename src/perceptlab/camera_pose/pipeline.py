@@ -318,7 +318,7 @@ def _run_set(
     ):
         A = [arrange([f[idx] for f in feats[k]]).numpy() for k in ("fit", "val", "test")]
         A_fit, A_val, A_te = (
-            A if method == "ensemble_a" and relation_units == "set" else (_standardise(*A))
+            A if method == "ensemble_a" and relation_units == "set" else _standardise(*A)
         )
         if gates is not None:  # each agent's row weighted by P(image is of its domain)
             A_fit, A_val, A_te = (a * g[:, :, None] for a, g in zip((A_fit, A_val, A_te), gates))

@@ -301,10 +301,10 @@ def compare_variants(
             continue
         runner, out, prepare_s = ready[name]
         speedup = ref_ms / lat[name]["median_ms"]
-        too_slow = name == "bf16_autocast" and device == "cpu" and not score_emulated_bf16
-        too_slow = too_slow and accel.cpu_bf16_support() is None  # a machine fact, not a timing
+        emulated = name == "bf16_autocast" and device == "cpu" and not score_emulated_bf16
+        emulated = emulated and accel.cpu_bf16_support() is None  # a machine fact, not a timing
         try:
-            metrics = dict(evaluate(runner)) if evaluate is not None and not too_slow else {}
+            metrics = dict(evaluate(runner)) if evaluate is not None and not emulated else {}
         except Exception as exc:
             if name == "eager_fp32":
                 raise
@@ -326,7 +326,7 @@ def compare_variants(
                 k: float(v) - float(ref_metrics[k]) for k, v in metrics.items() if k in ref_metrics
             },
         }
-        if too_slow and evaluate is not None:
+        if emulated and evaluate is not None:
             results[name]["not_scored"] = (
                 f"not scored: this CPU has no native bf16 ({speedup:.3f}x eager), so the fast "
                 "path never uses it here; output deviation in max_abs_diff"

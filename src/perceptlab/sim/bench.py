@@ -7,11 +7,10 @@ what the separable ray test and the flat-face shading buy on this machine.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from perceptlab.profiling.timing import interleaved_latency
 from perceptlab.sim.camera import PinholeCamera
 from perceptlab.sim.render import render
 from perceptlab.sim.scenes import benchmark_room
@@ -36,29 +35,25 @@ class PerRay:
         return np.array(normals), np.array(colors)
 
 
-def _median_s(prims, cam, T_cw, repeats: int) -> float:
-    render(prims, cam, T_cw)  # warm-up: builds the ray cache
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        render(prims, cam, T_cw)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
-
-
 def run(quick: bool = False) -> dict:
     """Time the renderer on :func:`~perceptlab.sim.scenes.benchmark_room` at 320 x 240 px.
 
-    One warm-up frame, then 30 frames (5 with ``quick``) per path on one BLAS/OpenMP
-    thread. Returns frames/s and the median frame time in ms of the fast path, the same
-    for the per-ray path, and their ratio.
+    One warm-up frame (it builds the ray cache), then 30 frames (5 with ``quick``) per path
+    in interleaved rounds on one BLAS/OpenMP thread. Returns frames/s and the median frame
+    time in ms of the fast path, the same for the per-ray path, and their ratio.
     """
     prims, T_cw = benchmark_room(0)
     cam = PinholeCamera.from_fov(320, 240, 70)
+    slow = [PerRay(p) for p in prims]
     repeats = 5 if quick else 30
     with threadpool_limits(1):  # one thread: a per-core figure, comparable across machines
-        fast = _median_s(prims, cam, T_cw, repeats)
-        per_ray = _median_s([PerRay(p) for p in prims], cam, T_cw, repeats)
+        lat = interleaved_latency(
+            {"fast": lambda: render(prims, cam, T_cw), "per_ray": lambda: render(slow, cam, T_cw)},
+            warmup=1,
+            repeats=repeats,
+            threads=1,
+        )
+    fast, per_ray = lat["fast"]["median_ms"] / 1e3, lat["per_ray"]["median_ms"] / 1e3
     return {
         "render_320x240_fps": round(1.0 / fast, 1),
         "render_320x240_median_ms": round(1e3 * fast, 2),

@@ -124,7 +124,8 @@ def render(
         rgb[pix] = np.clip(colors * shade, 0, 255).astype(np.uint8)
     # Per-pixel ids through a lookup table indexed by owner + 1 (slot 0: background).
     ids = np.array([(0, 0)] + [(q.instance_id, q.class_id) for q in primitives], np.int32)
-    instance, class_id = ids[owner + 1, 0], ids[owner + 1, 1]
+    slot = owner + 1
+    instance, class_id = ids[slot, 0], ids[slot, 1]
     rgb = rgb.reshape(H, W, 3)
     hit = hit.reshape(H, W)
     depth = np.where(hit, zbuf, 0.0).astype(np.float32)
