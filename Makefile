@@ -26,7 +26,7 @@ test: lint
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests notebooks
-	$(BIN)/ruff format --check src tests
+	$(BIN)/ruff format --check src tests notebooks
 
 # the quick loop: unit tests only, no notebooks (about 1.5 min on 2 cores)
 unit: $(STAMP)
