@@ -57,6 +57,18 @@ def test_committed_without_outputs_and_with_parameters_cell(name):
     assert nb["cells"][0]["cell_type"] == "markdown", f"{name}: must open with markdown"
 
 
+MAX_CELL_LINES = 30  # the notebook contract: logic longer than this belongs in src/perceptlab
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_no_code_cell_over_the_contract_length(name):
+    nb = json.loads((NOTEBOOKS / f"{name}.ipynb").read_text())
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    sizes = [sum(1 for line in "".join(c["source"]).splitlines() if line.strip()) for c in code]
+    long = {i: n for i, n in enumerate(sizes) if n > MAX_CELL_LINES}
+    assert not long, f"{name}: code cells over {MAX_CELL_LINES} non-blank lines {long}"
+
+
 @pytest.mark.notebook
 @pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs_on_tiny_and_writes_metrics(name, notebook_metrics):
