@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from perceptlab.warehouse import paper
-from perceptlab.warehouse.balancing import NetJob, clear_ranks, map_processes, table3_jobs
+from perceptlab.warehouse.balancing import NetJob, clear_ranks, table3_jobs
 from perceptlab.warehouse.pipeline import mean_spread, pm
 
 
@@ -45,13 +45,6 @@ def test_table3_jobs_cover_every_method_and_seed_once():
     assert jobs[0].task == "multi"  # the long jobs first
     assert NetJob("multi", "pcgrad", 1).key == "multi_pcgrad_s1" in keys
     assert NetJob("keypoints", "equal", 0).key == "keypoints_s0" in keys
-
-
-def test_map_processes_keeps_order_in_workers():
-    assert map_processes(abs, [-3, 1, -2], workers=1) == [3, 1, 2]
-    assert map_processes(abs, [-3, 1, -2, -7], workers=2) == [3, 1, 2, 7]
-    with pytest.raises(ValueError, match="workers"):
-        map_processes(abs, [1], workers=0)
 
 
 def test_depth_claim_needs_margin_beyond_spread_and_the_yardstick():

@@ -138,8 +138,9 @@ def make_optimizer(name: str, params, lr: float | None = None, weight_decay: flo
     rescaled per weight) and Adadelta gets it as an L2 term."""
     if name == "adam":
         if weight_decay > 0:
-            return torch.optim.AdamW(params, lr=lr or 1e-3, weight_decay=weight_decay)
-        return torch.optim.Adam(params, lr=lr or 1e-3)
+            return torch.optim.AdamW(params, lr=lr or 1e-3, weight_decay=weight_decay, foreach=True)
+        # foreach: one op over all tensors; the per-tensor loop dominated these tiny steps
+        return torch.optim.Adam(params, lr=lr or 1e-3, foreach=True)
     if name == "adadelta":
         return torch.optim.Adadelta(params, lr=lr or 1.0, weight_decay=weight_decay)
     raise ValueError(f"optimizer must be 'adam' or 'adadelta', got {name!r}")

@@ -132,6 +132,15 @@ DECLARED = Params(
         choices=("domain", "none"),
         help="relationship agent rows weighted by P(domain | LSA) (not in the paper) or not",
     ),
+    Param(
+        "workers",
+        {"tiny": 1, "full": 3},
+        "int",
+        1,
+        64,
+        help="processes training the three sets at once, one torch thread each (the numbers "
+        "do not depend on it; 3 on 2 cores end sooner than rounds of 2 and 1)",
+    ),
     Param("indoor_scene", "Dome", "str", help="indoor scene folder under data_dir"),
     Param("outdoor_scene", "Map", "str", help="outdoor scene folder under data_dir"),
     Param("feature_cache", "", "str", help="fc7 cache folder; empty = output_dir/feature_cache"),

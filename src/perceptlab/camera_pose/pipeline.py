@@ -7,6 +7,8 @@ test set; we do not, so our numbers are not optimistic in that way).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 from sklearn.linear_model import LogisticRegression, RidgeCV
@@ -34,6 +36,7 @@ from perceptlab.camera_pose.models import (
     input_grid,
 )
 from perceptlab.metrics import pose_rmse_eq1
+from perceptlab.parallel import map_processes
 
 
 def _agent_features(agent, X):
@@ -381,6 +384,22 @@ def run_seeds(name, *args, seeds: int, combined_sweep, agent_sweep, seed: int = 
         )
         runs.append(r)
     return runs
+
+
+def _run_named(item, kw):
+    name, args = item
+    return run_seeds(name, *args, **kw)
+
+
+def run_sets(inputs: dict, *, workers: int = 1, **kw) -> dict:
+    """:func:`run_seeds` for every training set: ``inputs`` maps a set name to its
+    ``(F_tr, y_tr, d_tr, F_te, y_te, d_te, loc_te)``, ``kw`` are run_seeds' keywords.
+    ``workers`` > 1 trains the sets in that many spawned processes of one torch thread
+    each; every run seeds its own weights, batches and validation part, so the results do
+    not depend on ``workers``. Returns set name -> run_seeds' list."""
+    names = list(inputs)
+    fn = functools.partial(_run_named, kw=kw)
+    return dict(zip(names, map_processes(fn, [(n, inputs[n]) for n in names], workers)))
 
 
 def compare_layouts(

@@ -167,22 +167,6 @@ def run_jobs(setup: Setup, jobs: list[NetJob], workers: int = 1, progress: bool 
     return {job.key: out[job.key] for job in jobs}
 
 
-def _set_threads(threads: int) -> None:
-    torch.set_num_threads(threads)
-
-
-def map_processes(fn, items: list, workers: int = 1, threads: int = 1) -> list:
-    """``[fn(x) for x in items]``, in ``workers`` spawned processes of ``threads`` torch
-    threads each when ``workers`` > 1 (``fn`` must be picklable: a module-level function
-    or a ``functools.partial`` of one). The order of the results is that of ``items``."""
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    if workers == 1 or len(items) <= 1:
-        return [fn(x) for x in items]
-    with mp.get_context("spawn").Pool(min(workers, len(items)), _set_threads, (threads,)) as pool:
-        return pool.map(fn, items, chunksize=1)
-
-
 # --------------------------------------------------------------------------- summaries
 
 

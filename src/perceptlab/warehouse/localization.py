@@ -168,7 +168,9 @@ def train_regressor(
 
     torch.manual_seed(seed)
     loader = _loader([inputs, np.asarray(target, np.float32)], batch_size, True, seed)
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    # foreach: one kernel per op over all parameters; the per-tensor loop dominated these
+    # small MLP steps on a CPU
+    opt = torch.optim.Adam(model.parameters(), lr=lr, foreach=True)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, epochs // 3), gamma=0.5)
 
     def loss_fn(m, batch, device):

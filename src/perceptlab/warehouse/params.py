@@ -33,6 +33,9 @@ PARAMS = Params(
           help="perceptlab.accel precision of the networks' training (fp32: see the budget)"),
     Param("workers", {"tiny": 1, "full": 2}, kind="int", lo=1, hi=64,
           help="processes training the Table 3 networks (one torch thread each)"),
+    Param("loc_workers", {"tiny": 1, "full": 3}, kind="int", lo=1, hi=64,
+          help="processes fitting the localizers, one seed each (3 seeds on 2 cores end "
+               "sooner together than in rounds of 2 and 1)"),
     Param("latency_repeats", {"tiny": 3, "full": 20}, kind="int", lo=1, hi=1000,
           help="timed repeats per network of Table 4"),
     Param("threads", 1, kind="int", lo=1, hi=64,

@@ -179,7 +179,7 @@ def train_network(
     loader = torch.utils.data.DataLoader(
         ds, batch_size=batch_size, shuffle=True, generator=g, collate_fn=_collate(fs)
     )
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    opt = torch.optim.Adam(model.parameters(), lr=lr, foreach=True)  # one op over all tensors
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, (2 * epochs) // 3), gamma=0.5)
     kw = dict(
         optimizer=opt,

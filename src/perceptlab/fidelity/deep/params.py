@@ -127,11 +127,12 @@ NOTEBOOK_02 = Params(
     ),
     Param(
         "threads",
-        1,
+        {"tiny": 1, "full": 0},
         kind="int",
-        lo=1,
+        lo=0,
         hi=256,
-        help="torch CPU threads (one: on a shared 2-core machine two ran slower)",
+        help="torch CPU threads; 0: torch's default, one per core (on an idle 2-core machine "
+        "two threads train SqueezeNet 1.7x faster than one; on a busy one, pass 1)",
     ),
     Param(
         "processes",
