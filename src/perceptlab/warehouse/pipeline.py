@@ -3,6 +3,7 @@ the balancing study (Table 3) and the cost table (Table 4)."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,15 +129,25 @@ def localize(
     return d_mono, predict(refiner, refinement_tokens(keypoints, boxes, camera, d_mono))
 
 
+@functools.lru_cache(maxsize=512)
+def _depth_map(path: str, mtime_ns: int, depth_scale: float) -> np.ndarray:
+    # every Table 3 network is scored on the same test depth maps: decode each PNG once per
+    # process, not once per network; the file's mtime in the key drops a rewritten twin's
+    # maps (read-only: validate_keypoint_depth does not write)
+    depth = read_depth(path, depth_scale)
+    depth.setflags(write=False)
+    return depth
+
+
 def with_depth(keypoints: np.ndarray, ann: Annotations, data_dir, depth_scale: float) -> np.ndarray:
     """Network keypoints (N, 17, 3) + validated depth from each frame's depth map -> (N, 17, 4)."""
     out = np.zeros((len(keypoints), 17, 4))
     out[..., :3] = keypoints
-    cache: dict[str, np.ndarray] = {}
     for i, path in enumerate(ann.depth_maps):
-        if path not in cache:
-            cache[path] = read_depth(Path(data_dir) / path, depth_scale)
-        out[i, :, 3] = validate_keypoint_depth(cache[path], keypoints[i])
+        file = Path(data_dir).resolve() / path
+        mtime = file.stat().st_mtime_ns if file.exists() else -1  # read_depth names a missing file
+        depth = _depth_map(str(file), mtime, float(depth_scale))
+        out[i, :, 3] = validate_keypoint_depth(depth, keypoints[i])
     return out
 
 
