@@ -506,3 +506,39 @@ def test_domain_gates_columns_follow_domains():
     assert acc == 1.0 and p_fit.shape == (60, 2)
     np.testing.assert_allclose(p_fit.sum(1), 1.0, atol=1e-6)
     assert np.all(p_test[:, 0] > 0.9)  # column 0 is "indoor" (DOMAINS order)
+
+
+def test_relation_noise_is_chosen_on_validation_and_reused_by_later_seeds():
+    from perceptlab.camera_pose.paper import noise_sweep_rows
+    from perceptlab.camera_pose.pipeline import run_seeds
+
+    rng = np.random.default_rng(1)
+    F_tr, y_tr, d_tr = _toy(48, rng)
+    F_te, y_te, d_te = _toy(16, rng)
+    kw = dict(
+        n_components=16,
+        combined_sweep=[{"rot_filters": (8, 8, 8, 8), "trans_filters": (8, 8, 8, 8), "n_dense": 2}],
+        agent_sweep=[{"activation": "tanh+linear", "n_dense": 2, "filters": (8, 8, 8, 8)}],
+        relation_cfg={"filters": (8, 8), "hidden": (16,)},
+        train_cfg={"epochs": 3, "batch_size": 16, "optimizer": "adam"},
+        relation_noise=[0.0, 2.0],
+    )
+    args = (F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te)
+    runs = run_seeds("set1", *args, seeds=2, **kw)
+    first, second = runs
+    for m in ("ensemble_a", "ensemble_b"):
+        sweep = first[m]["noise_sweep"]
+        assert set(sweep) == {"0.0", "2.0"}
+        best = min(sweep, key=lambda k: sweep[k]["val_rmse"])
+        assert str(first[m]["relation_noise"]) == best
+        assert first[m]["val_rmse"] == sweep[best]["val_rmse"]
+        # the chosen level's test score is the method's score: the sweep chose on validation
+        assert first[m]["score"]["rmse"] == sweep[best]["test_rmse"]
+        assert list(second[m]["noise_sweep"]) == [best]  # later seeds train only that level
+    rows = noise_sweep_rows({"set1": first})
+    assert len(rows) == 4 and sum(r["chosen"] for r in rows) == 2
+    # noise changes what the relationship agent learns
+    assert sweep["0.0"]["val_rmse"] != sweep["2.0"]["val_rmse"]
+    for bad in ([], [-1.0], ["x"]):
+        with pytest.raises(ValueError, match="relation_noise"):
+            run_set("set1", *args, **{**kw, "relation_noise": bad})

@@ -330,6 +330,28 @@ def versus_ridge(runs_by_set: dict) -> list[dict]:
     return out
 
 
+def noise_sweep_rows(results: dict) -> list[dict]:
+    """The relationship agents' input-noise sweep of seed 0, one row per set, method and
+    level: validation and test Eq. 1 and whether validation chose it (the test column is
+    shown, never used to choose)."""
+    rows = []
+    for s, res in results.items():
+        for m in ("ensemble_a", "ensemble_b"):
+            chosen = res[m].get("relation_noise")
+            for level, v in res[m].get("noise_sweep", {}).items():
+                rows.append(
+                    {
+                        "set": s,
+                        "model": MODEL_NAMES[m],
+                        "input noise": level,
+                        "validation Eq. 1": v["val_rmse"],
+                        "test Eq. 1": v["test_rmse"],
+                        "chosen": level == str(chosen),
+                    }
+                )
+    return rows
+
+
 def errors_by_location(res: dict, model: str, locations) -> dict:
     """Location -> (translation errors m, rotation errors deg) of one model on the test set."""
     e = res[model]["score"]["errors"]

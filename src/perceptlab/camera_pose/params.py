@@ -126,6 +126,16 @@ DECLARED = Params(
         help="domain agents: the combined model's optimiser steps, or its epochs",
     ),
     Param(
+        "relation_noise",
+        {"tiny": [0.0, 0.5], "full": [0.0, 0.3, 1.0]},
+        "list",
+        0.0,
+        10.0,
+        item="float",
+        help="input-noise levels of the relationship agents, one kept per method on "
+        "validation (not in the paper)",
+    ),
+    Param(
         "relation_gate",
         "domain",
         "choice",

@@ -96,7 +96,7 @@ def run_set(
     quat_sign: str = "hemisphere",
     agent_steps: str = "match",
     relation_units: str = "set",
-    relation_noise: float | None = 0.0,
+    relation_noise=0.0,
     relation_gate: str = "domain",
 ) -> dict:
     """Train and score every model of one training set.
@@ -117,14 +117,17 @@ def run_set(
     ``"w_positive"``. ``agent_steps``: ``"match"`` (each agent gets the combined model's
     number of optimiser steps) or ``"epochs"`` (its epochs). ``relation_units``: Method
     A's rows in the set's units (``"set"``) or the agents' own (``"agent"``, then
-    standardised). ``relation_noise``: the relationship agent's input noise (None: the
-    train_cfg's). ``relation_gate``: ``"domain"`` weights each agent's row by the
-    probability that the image is of that agent's domain (:func:`_domain_gates`, not in
-    the paper) or ``"none"`` (the paper's). ``seed`` sets the validation part, the initial
-    weights, the batch order and the input noise. Returns LSA, per-config and per-model
-    scores (see :func:`experiment.score`; ``domain_agents``: each test image predicted by
-    its own domain's agent), the yardsticks, the training curves of the
-    chosen models (``curves``) and the best model's name.
+    standardised). ``relation_noise``: the std of the Gaussian noise on the relationship
+    agent's inputs in training: a number, None (the train_cfg's input_noise), a list of
+    numbers (each trained, the one with the lowest validation Eq. 1 kept, per method) or
+    a dict {"ensemble_a": .., "ensemble_b": ..} of either. ``relation_gate``: ``"domain"``
+    weights each agent's row by the probability that the image is of that agent's domain
+    (:func:`_domain_gates`, not in the paper) or ``"none"`` (the paper's). ``seed`` sets
+    the validation part, the initial weights, the batch order and the input noise.
+    Returns LSA, per-config and per-model scores (see :func:`experiment.score`;
+    ``domain_agents``: each test image predicted by its own domain's agent; Methods A and
+    B also carry their ``relation_noise`` and ``noise_sweep``), the yardsticks, the
+    training curves of the chosen models (``curves``) and the best model's name.
     """
     kw = dict(locals())
     del kw["threads"]
@@ -164,6 +167,8 @@ def _run_set(
 ):
     if stacking not in ("in_sample", "holdout"):
         raise ValueError(f"stacking must be 'in_sample' or 'holdout', got {stacking!r}")
+    for method in ("ensemble_a", "ensemble_b"):  # checked before anything trains
+        _noise_levels(relation_noise, method)
     d_tr, d_te = np.asarray(d_tr), np.asarray(d_te)
     rng = np.random.default_rng(seed)
     val = split_validation(d_tr, val_frac, rng)
@@ -325,18 +330,33 @@ def _run_set(
         )
         if gates is not None:  # each agent's row weighted by P(image is of its domain)
             A_fit, A_val, A_te = (a * g[:, :, None] for a, g in zip((A_fit, A_val, A_te), gates))
-        r = train(
-            DomainRelationshipAgent,
-            (len(DOMAINS), A_fit.shape[2]),
-            A_fit,
-            s_fit[rel_rows],
-            A_val,
-            s_val,
-            method,
-            relation_cfg,
-            **({} if relation_noise is None else {"input_noise": relation_noise}),
-        )
+        # Method B's 2 x 128 hidden values on the agents' own training images are far more
+        # confident than on new images, and its relationship agent memorises them; input
+        # noise is the knob against that, chosen on validation like every other setting
+        sweep = {}
+        for noise in _noise_levels(relation_noise, method):
+            sweep[noise] = train(
+                DomainRelationshipAgent,
+                (len(DOMAINS), A_fit.shape[2]),
+                A_fit,
+                s_fit[rel_rows],
+                A_val,
+                s_val,
+                method,
+                relation_cfg,
+                **({} if noise is None else {"input_noise": noise}),
+            )
+        noise = min(sweep, key=lambda n: sweep[n].val_rmse)
+        r = sweep[noise]
         res[method] = {
+            "relation_noise": noise,
+            "noise_sweep": {
+                str(n): {
+                    "val_rmse": f.val_rmse,
+                    "test_rmse": scored(predict(f.model, A_te))["rmse"],
+                }
+                for n, f in sweep.items()
+            },
             "val_rmse": r.val_rmse,
             "best_epoch": r.best_epoch,
             "epochs": {"rotation": r.rotation_epoch, "translation": r.translation_epoch},
@@ -350,6 +370,18 @@ def _run_set(
     }
     res["best_model"] = min(vals, key=vals.get)
     return res
+
+
+def _noise_levels(relation_noise, method: str) -> list:
+    """The relationship agent's input-noise levels to train for ``method`` (see run_set)."""
+    v = relation_noise.get(method, 0.0) if isinstance(relation_noise, dict) else relation_noise
+    levels = list(v) if isinstance(v, list | tuple) else [v]
+    if not levels:
+        raise ValueError(f"relation_noise: no level for {method}")
+    for n in levels:
+        if n is not None and not (isinstance(n, int | float) and 0 <= n < float("inf")):
+            raise ValueError(f"relation_noise: levels must be numbers >= 0 or None, got {n!r}")
+    return levels
 
 
 def _agent_epochs(train_cfg: dict, n_pooled: int, n_agent: int, rule: str) -> int:
@@ -377,6 +409,8 @@ def run_seeds(name, *args, seeds: int, combined_sweep, agent_sweep, seed: int = 
     runs = [first]
     chosen = [first["single"]["config"]]
     agents = {d: first["agents"][d]["config"] for d in DOMAINS}
+    # the later seeds retrain the relationship agents at the noise the sweep chose
+    kw["relation_noise"] = {m: first[m]["relation_noise"] for m in ("ensemble_a", "ensemble_b")}
     for s in range(seed + 1, seed + seeds):
         # one agent configuration per domain: pass both and keep each domain's own
         r = run_set(
