@@ -251,20 +251,24 @@ def test_score_medians_per_domain_and_location():
     assert d["domains"]["outdoor"]["physical"]["translation_rmse_m"] == 0
 
 
+def _pipeline_kw(width: int, epochs: int, **over) -> dict:
+    """run_set keywords for toy data: every network ``width`` filters wide."""
+    f4 = (width,) * 4
+    return dict(
+        n_components=16,
+        combined_sweep=[{"rot_filters": f4, "trans_filters": f4, "n_dense": 2}],
+        agent_sweep=[{"activation": "tanh+linear", "n_dense": 2, "filters": f4}],
+        relation_cfg={"filters": (width, width), "hidden": (2 * width,)},
+        train_cfg={"epochs": epochs, "batch_size": 16, "optimizer": "adam"},
+        **over,
+    )
+
+
 def test_pipeline_same_seed_same_metrics_and_learns():
     rng = np.random.default_rng(0)
     F_tr, y_tr, d_tr = _toy(48, rng)
     F_te, y_te, d_te = _toy(16, rng)
-    kw = dict(
-        n_components=16,
-        combined_sweep=[
-            {"rot_filters": (16, 16, 16, 16), "trans_filters": (16, 16, 16, 16), "n_dense": 2}
-        ],
-        agent_sweep=[{"activation": "tanh+linear", "n_dense": 2, "filters": (16, 16, 16, 16)}],
-        relation_cfg={"filters": (16, 16), "hidden": (32,)},
-        train_cfg={"epochs": 4, "batch_size": 16, "optimizer": "adam"},
-        seed=5,
-    )
+    kw = _pipeline_kw(16, 4, seed=5)
     r1 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, **kw)
     r2 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, **kw)
     r3 = run_set("set1", F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te, stacking="holdout", **kw)
@@ -515,14 +519,7 @@ def test_relation_noise_is_chosen_on_validation_and_reused_by_later_seeds():
     rng = np.random.default_rng(1)
     F_tr, y_tr, d_tr = _toy(48, rng)
     F_te, y_te, d_te = _toy(16, rng)
-    kw = dict(
-        n_components=16,
-        combined_sweep=[{"rot_filters": (8, 8, 8, 8), "trans_filters": (8, 8, 8, 8), "n_dense": 2}],
-        agent_sweep=[{"activation": "tanh+linear", "n_dense": 2, "filters": (8, 8, 8, 8)}],
-        relation_cfg={"filters": (8, 8), "hidden": (16,)},
-        train_cfg={"epochs": 3, "batch_size": 16, "optimizer": "adam"},
-        relation_noise=[0.0, 2.0],
-    )
+    kw = _pipeline_kw(8, 3, relation_noise=[0.0, 2.0])
     args = (F_tr, y_tr, d_tr, F_te, y_te, d_te, d_te)
     runs = run_seeds("set1", *args, seeds=2, **kw)
     first, second = runs
