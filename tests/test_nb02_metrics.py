@@ -4,6 +4,7 @@ bad parameter failing at once with its name."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -58,10 +59,15 @@ def test_nb02(notebook_metrics):
 @pytest.mark.notebook
 @pytest.mark.parametrize("param,value", [("n_bins", 200), ("reduction", "resize")])
 def test_nb02_bad_parameter_fails_at_once_naming_it(tmp_path, param, value):
-    from conftest import execute_notebook
+    from conftest import NOTEBOOKS, execute_notebook
 
     with pytest.raises(pytest.fail.Exception, match=f"'{param}'") as info:
         execute_notebook("02_squeezenet_odometry_error", tmp_path, **{param: value})
-    # cell 1 sets the defaults, 2 is papermill's injected parameters, 3 checks them at once
-    assert "failed in cell 3:" in str(info.value)
+    # the code cell that resolves the parameters (run.params) fails, before any work: its
+    # execution count is its place among the code cells, plus papermill's injected cell
+    nb = json.loads((NOTEBOOKS / "02_squeezenet_odometry_error.ipynb").read_text())
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    checks = next(i for i, c in enumerate(code, 1) if "run.params(" in "".join(c["source"]))
+    assert checks <= 3  # only the defaults and the imports come before it
+    assert f"failed in cell {checks + 1}:" in str(info.value)
     assert not (tmp_path / "metrics.json").exists()
