@@ -348,19 +348,17 @@ def _run_set(
             )
         noise = min(sweep, key=lambda n: sweep[n].val_rmse)
         r = sweep[noise]
+        scores = {n: scored(predict(f.model, A_te)) for n, f in sweep.items()}  # each once
         res[method] = {
             "relation_noise": noise,
             "noise_sweep": {
-                str(n): {
-                    "val_rmse": f.val_rmse,
-                    "test_rmse": scored(predict(f.model, A_te))["rmse"],
-                }
+                str(n): {"val_rmse": f.val_rmse, "test_rmse": scores[n]["rmse"]}
                 for n, f in sweep.items()
             },
             "val_rmse": r.val_rmse,
             "best_epoch": r.best_epoch,
             "epochs": {"rotation": r.rotation_epoch, "translation": r.translation_epoch},
-            "score": scored(predict(r.model, A_te)),
+            "score": scores[noise],
         }
         res["curves"][method] = r.history
     vals = {
