@@ -87,3 +87,9 @@ def test_markdown_table_formats_and_escapes():
     assert lines[2] == "| 1.235 | – | x\\|y | – |"
     assert lines[3] == "| yes | – | – | 1, 2.5 |"
     assert "| epochs | 1 | 20 | training epochs |" in DECL.describe()
+
+
+def test_markdown_table_caption_is_a_paragraph_above():
+    t = markdown_table([{"a": 1}], caption="Counts per split")
+    assert t.splitlines()[:3] == ["Counts per split", "", "| a |"]
+    assert markdown_table([{"a": 1}]).startswith("| a |")

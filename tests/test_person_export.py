@@ -96,3 +96,24 @@ def test_bad_files_name_the_file(tmp_path, content, match):
 def test_missing_file(tmp_path):
     with pytest.raises(ValueError, match="nope.pt"):
         load_person_net(tmp_path / "nope.pt")
+
+
+def test_trained_net_config_reads_the_run(tmp_path):
+    from types import SimpleNamespace
+
+    from perceptlab.person.export import trained_net_config
+    from perceptlab.person.training import TrainConfig
+
+    cfg = TrainConfig(backbone="resnet18", input_size=(64, 64), optimizer="sgd", lr=0.01)
+    result = SimpleNamespace(config=cfg, budget={"steps": 500})
+    out = trained_net_config(result, weights="0.8/0.2/0.5")
+    assert out["backbone"] == "resnet18" and out["input_size"] == [64, 64]
+    assert out["tasks"] == list(cfg.tasks)
+    assert (out["optimizer"], out["lr"], out["steps"], out["weights"]) == (
+        "sgd",
+        0.01,
+        500,
+        "0.8/0.2/0.5",
+    )
+    save_person_net(tmp_path / "n.pt", build_person_net("resnet18"), out)
+    assert load_person_net(tmp_path / "n.pt")[1]["steps"] == 500

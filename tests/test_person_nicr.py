@@ -267,3 +267,11 @@ def test_real_multitask_patches_read():
     assert labels.count("orientation") == 3
     for _, path, d, m in pats:
         assert d.dtype == np.uint16 and m.shape == d.shape and m.any(), path
+
+
+def test_prediction_rows_drop_the_probability_vectors():
+    from perceptlab.person.realdata import prediction_rows
+
+    preds = [{"file": "a.pgm", "posture": "sitting", "posture_probs": [0.1, 0.8, 0.1]}]
+    assert prediction_rows(preds) == [{"file": "a.pgm", "posture": "sitting"}]
+    assert "posture_probs" in preds[0]  # the metrics keep them

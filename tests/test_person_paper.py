@@ -93,3 +93,27 @@ def test_cost_and_others():
     assert paper.best_backbone_claim(single)["reproduced"] is False
     rows = paper.verdict_rows([c, paper.uncertainty_weight_claim(None)])
     assert [r["verdict"] for r in rows] == ["reproduced", "not testable on this run"]
+
+
+def test_seed_rows_end_with_the_spread_row():
+    seeds = {0: {"orientation_mae_deg": 20.0, "posture_bacc": 0.8, "person_f1": 0.9, "budget": 1}}
+    rows = paper.seed_rows(seeds, {"orientation_mae_deg": 0.0, "posture_bacc": 0.0})
+    assert rows[0] == {
+        "seed": 0,
+        "orientation_mae_deg": 20.0,
+        "posture_bacc": 0.8,
+        "person_f1": 0.9,
+    }
+    assert rows[1]["seed"] == "spread (max - min)" and rows[1]["person_f1"] is None
+
+
+def test_weighting_rows_keep_a_diverged_method():
+    rows = paper.weighting_rows(
+        {
+            "dwa": {"posture_bacc": 0.7, "diverged": False, "budget": {}},
+            "gradnorm": {"diverged": True, "error": "nan loss"},
+        }
+    )
+    assert [r["method"] for r in rows] == ["dwa", "gradnorm"]
+    assert rows[0]["posture_bacc"] == 0.7 and "budget" not in rows[0]
+    assert rows[1]["diverged"] is True and rows[1]["orientation_mae_deg"] is None

@@ -397,10 +397,13 @@ def _cell(value: Any, digits: int) -> str:
     return str(value).replace("|", "\\|").replace("\n", " ")
 
 
-def markdown_table(rows: list[dict], columns: list[str] | None = None, digits: int = 4) -> str:
+def markdown_table(
+    rows: list[dict], columns: list[str] | None = None, digits: int = 4, caption: str = ""
+) -> str:
     """Rows of dicts -> a GitHub Markdown table (floats to ``digits`` significant digits,
     None as an en dash, ``|`` escaped). ``columns`` picks and orders the keys (default:
-    the keys of the first row, then any new key of later rows)."""
+    the keys of the first row, then any new key of later rows); ``caption``, when given,
+    is a paragraph put above the table."""
     if columns is None:
         columns = []
         for r in rows:
@@ -408,4 +411,5 @@ def markdown_table(rows: list[dict], columns: list[str] | None = None, digits: i
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
         lines.append("| " + " | ".join(_cell(r.get(c), digits) for c in columns) + " |")
-    return "\n".join(lines)
+    table = "\n".join(lines)
+    return f"{caption}\n\n{table}" if caption else table

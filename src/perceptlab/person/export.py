@@ -50,6 +50,22 @@ def net_config(
     }
 
 
+def trained_net_config(result, **extra: Any) -> dict:
+    """The config of a finished training run (a
+    :class:`~perceptlab.person.training.TrainResult`): its backbone, tasks and input size,
+    and the optimizer, learning rate and optimizer steps that trained it, plus ``extra``."""
+    cfg = result.config
+    return net_config(
+        cfg.backbone,
+        cfg.tasks,
+        cfg.input_size,
+        optimizer=cfg.optimizer,
+        lr=cfg.lr,
+        steps=result.budget["steps"],
+        **extra,
+    )
+
+
 def _check_config(config, path) -> dict:
     if not isinstance(config, dict):
         raise ValueError(f"{path}: 'config' must be a dict, got {type(config).__name__}")

@@ -463,3 +463,16 @@ def verdict_rows(claims: list[dict]) -> list[dict]:
         }
         for c in claims
     ]
+
+
+def seed_rows(seeds: dict, spread_: dict) -> list[dict]:
+    """One row per seed with the three test metrics of :data:`KEYS` (``seeds``: seed ->
+    metrics), then a row of ``spread_`` (key -> max - min over the seeds)."""
+    rows = [{"seed": s, **{k: m.get(k) for k in KEYS}} for s, m in seeds.items()]
+    return rows + [{"seed": "spread (max - min)", **{k: spread_.get(k) for k in KEYS}}]
+
+
+def weighting_rows(results: dict) -> list[dict]:
+    """Section V-C's table: per automatic weighting method (``results``: method -> test
+    metrics or ``{"diverged": True}``) the three test metrics and whether its loss diverged."""
+    return [{"method": m, **{k: r.get(k) for k in (*KEYS, "diverged")}} for m, r in results.items()]

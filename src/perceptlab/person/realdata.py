@@ -86,3 +86,9 @@ def predict_real(model_path, real) -> list[dict]:
     net, cfg = load_person_net(model_path)
     rows = predict_patches(net, cfg, [(p.name, d, m) for _, p, d, m in real])
     return [{**row, "real label": lab} for row, (lab, *_) in zip(rows, real)]
+
+
+def prediction_rows(predictions: list[dict]) -> list[dict]:
+    """The rows of :func:`predict_real` as a table shows them: without the per-class
+    posture probabilities (a list, kept in metrics.json)."""
+    return [{k: v for k, v in r.items() if k != "posture_probs"} for r in predictions]
