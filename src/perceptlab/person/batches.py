@@ -8,7 +8,9 @@ horizontal flip, with the orientation label mirrored, theta -> 360 - theta.
 Batches are dicts of tensors: ``x`` (N, 1, H, W) float32, ``person`` (N,) int64 (0/1),
 ``posture`` (N,) int64 (-1 = no label), ``orientation`` (N,) float32 degrees (NaN = no
 label). :class:`MixedLoader` makes every batch hold samples of every dataset part, so
-each batch has samples for all tasks (section V-A, "due to our data handling").
+each batch has samples for all tasks (section V-A, "due to our data handling"). Each
+part's share of a batch is its share of the training set, as in the reference script's
+default dataset combination ("concat"), not a fixed split per dataset (its "50_50").
 """
 
 from __future__ import annotations
