@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from perceptlab.compare import compare_metrics, compare_runs, is_clock, leaves, main
+from perceptlab.compare import compare_metrics, compare_runs, is_clock, leaves, main, timed_rows
 
 
 def test_leaves_flatten_dicts_and_lists():
@@ -28,6 +28,7 @@ def test_leaves_flatten_dicts_and_lists():
         "/train/samples_per_s",
         "/peak/fp32 matmul GFLOP/s",
         "/variants[2]/speedup",
+        "/person_nets/donet/share_of_peak",
     ],
 )
 def test_clocks(path):
@@ -81,3 +82,48 @@ def test_bad_folders_and_files_are_named(tmp_path):
         compare_runs(tmp_path / "a", tmp_path / "b")
     with pytest.raises(SystemExit):
         main([str(tmp_path / "a"), str(tmp_path / "a"), "--rel-tol", "-1"])
+
+
+def _row(quantity, ours):
+    return {"quantity": quantity, "paper": 5, "ours": ours}
+
+
+def _claim(claim, evidence, reproduced):
+    return {"claim": claim, "evidence": evidence, "reproduced": reproduced}
+
+
+def test_rows_labelled_as_timings_are_clocks_but_verdicts_are_compared():
+    a = {
+        "table": [_row("DONet: batch of 20, Hz on CPU", "2.4"), _row("Table 1 mAE (m)", 0.69)],
+        "claims": [
+            _claim("sharing cuts parameters", "47 % fewer parameters, 48 % less time", True),
+            _claim("ONNX Runtime keeps the task metrics", "orientation 11.3 deg", True),
+        ],
+    }
+    assert timed_rows(a) == ["/table[0]", "/claims[0]"]  # "Runtime" is not a timing word
+    b = {
+        "table": [_row("DONet: batch of 20, Hz on CPU", "2.7"), _row("Table 1 mAE (m)", 0.70)],
+        "claims": [
+            _claim("sharing cuts parameters", "47 % fewer parameters, 40 % less time", False),
+            _claim("ONNX Runtime keeps the task metrics", "orientation 11.4 deg", True),
+        ],
+    }
+    r = compare_metrics(a, b)
+    assert r["clock"] == ["/table[0]/ours", "/claims[0]/evidence"]
+    assert [d[0] for d in r["differ"]] == [
+        "/table[1]/ours",
+        "/claims[0]/reproduced",
+        "/claims[1]/evidence",
+    ]
+
+
+def test_extra_clock_patterns(tmp_path, capsys):
+    a, b = tmp_path / "a", tmp_path / "b"
+    _write(a, "05_x", {"stage_shares": {"st-gcn": 0.96}, "acc": 0.9})
+    _write(b, "05_x", {"stage_shares": {"st-gcn": 0.95}, "acc": 0.9})
+    assert main([str(a), str(b)]) == 1
+    assert "/stage_shares/st-gcn: 0.96 -> 0.95" in capsys.readouterr().out
+    assert main([str(a), str(b), "--clock", "stage_shares"]) == 0
+    with pytest.raises(SystemExit):
+        main([str(a), str(b), "--clock", "stage_(shares"])
+    assert "--clock 'stage_(shares' is not a regular expression" in capsys.readouterr().err
