@@ -2,9 +2,13 @@
 
 The full-profile budget is sized for about 25 minutes on two CPU cores with the bf16
 fast path: every DONet single-task run gets ``epochs x steps_per_epoch`` = 500 optimizer
-steps, and so does the chosen triple-task configuration with each of its seeds
-(``triple_epochs``): the paper's point is that one three-head net costs about one
-single-task net, so the fair comparison gives both the same steps. The loss-weight grids
+steps. The chosen triple-task configuration gets 1,000 per seed (``triple_epochs``): its
+mixed batches hold each part in proportion to the training set (on the full twin 20
+orientation, 9 other person and 3 non-person patches of 32), so at 500 steps its orientation
+head would see 62.5 % of the orientation patches the orientation-only net sees. At 1,000 it
+sees 1.25x as many, 0.56x the posture patches of the posture-only net and 2x the patches of
+the person-only net (which trains on the same mix), and the three single-task nets together
+still train 1,500 steps. The loss-weight grids
 and the automatic weightings are probes at ``mt_epochs x steps_per_epoch`` = 300 steps
 (the weighting runs are compared with the grid run of the same steps); all at
 ``batch_size`` 32. The torchvision backbones of Table I get a short budget
@@ -98,12 +102,12 @@ DECLARED = Params(
     ),
     Param(
         "triple_epochs",
-        {"tiny": 2, "full": 5},
+        {"tiny": 2, "full": 10},
         kind="int",
         lo=1,
         hi=200,
-        help="epochs of the chosen triple-task configuration and its seeds (full: 500 "
-        "steps, the single-task budget)",
+        help="epochs of the chosen triple-task configuration and its seeds (full: 1,000 "
+        "steps, two single-task budgets)",
     ),
     Param(
         "big_epochs",

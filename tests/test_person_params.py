@@ -1,0 +1,51 @@
+"""Notebook 04's declared budget: the steps of each kind of run, and why the chosen
+triple-task net trains twice the single-task steps on the full twin."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import torch
+
+from perceptlab.person import generate
+from perceptlab.person.batches import MixedLoader
+from perceptlab.person.params import DECLARED, budget_note, budget_steps
+
+
+def _full_train_groups() -> list[int]:
+    """Training patches of the full twin per MixedLoader group (orientation part, other
+    persons, non-persons), from its identity split, without rendering it."""
+    cfg = generate.FULL_CONFIG
+    _, split, mt_ids, or_ids = generate._identities(cfg, np.random.default_rng(cfg.seed))
+    n = Counter()
+    for kind, who, _ in generate._jobs(cfg, mt_ids, or_ids):
+        s = generate.BUILDINGS[who][0] if kind == "neg" else split[who]
+        n[kind] += s == "train"
+    return [n["or"], n["mt"], n["neg"]]
+
+
+def test_budget_steps_follow_the_profile():
+    tiny = DECLARED.resolve("tiny", {})
+    assert budget_steps(tiny)["triple"] == tiny.triple_epochs * tiny.steps_per_epoch
+    full = DECLARED.resolve("full", {})
+    st = budget_steps(full)
+    assert (st["single"], st["multi"], st["triple"], st["weighting"]) == (500, 300, 1000, 300)
+    assert "1000 per seed of the chosen triple-task net" in budget_note(full)
+    st = budget_steps(DECLARED.resolve("full", {"triple_epochs": 5}))
+    assert st["triple"] == 500
+
+
+def test_full_triple_run_sees_at_least_the_single_task_orientation_patches():
+    sizes = _full_train_groups()
+    assert sizes == [3225, 1440, 510]
+    groups = np.split(np.arange(sum(sizes)), np.cumsum(sizes)[:-1])
+    data = {"x": torch.zeros(sum(sizes), 1, 1, 1)}
+    full = DECLARED.resolve("full", {})
+    quota = MixedLoader(data, groups, batch_size=full.batch_size).quota.tolist()
+    assert quota == [20, 9, 3]
+    steps = budget_steps(full)
+    ori_triple = quota[0] * steps["triple"]
+    ori_single = full.batch_size * steps["single"]
+    assert ori_triple / ori_single == 1.25  # at 500 steps it would be 0.625
+    assert quota[1] * steps["triple"] / ori_single == 0.5625
