@@ -48,4 +48,5 @@ def test_full_triple_run_sees_at_least_the_single_task_orientation_patches():
     ori_triple = quota[0] * steps["triple"]
     ori_single = full.batch_size * steps["single"]
     assert ori_triple / ori_single == 1.25  # at 500 steps it would be 0.625
-    assert quota[1] * steps["triple"] / ori_single == 0.5625
+    # the person-only net trains on the same mix, so it sees half the triple net's patches
+    assert steps["triple"] / steps["single"] == 2

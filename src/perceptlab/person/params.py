@@ -6,8 +6,9 @@ steps. The chosen triple-task configuration gets 1,000 per seed (``triple_epochs
 mixed batches hold each part in proportion to the training set (on the full twin 20
 orientation, 9 other person and 3 non-person patches of 32), so at 500 steps its orientation
 head would see 62.5 % of the orientation patches the orientation-only net sees. At 1,000 it
-sees 1.25x as many, 0.56x the posture patches of the posture-only net and 2x the patches of
-the person-only net (which trains on the same mix), and the three single-task nets together
+sees 1.25x as many, about 1.7x the posture-labelled patches of the posture-only net (the
+orientation patches count as standing, as in the dataset's loader) and 2x the patches of the
+person-only net (which trains on the same mix), and the three single-task nets together
 still train 1,500 steps. The loss-weight grids
 and the automatic weightings are probes at ``mt_epochs x steps_per_epoch`` = 300 steps
 (the weighting runs are compared with the grid run of the same steps); all at
