@@ -234,15 +234,26 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def torchrun(what: str, out: Path, restarts: int = 0) -> dict:
+def _torchrun_once(what: str, out: Path, restarts: int) -> subprocess.CompletedProcess:
     path = os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])
     env = dict(os.environ, OMP_NUM_THREADS="1", GLOO_SOCKET_IFNAME="lo", PYTHONPATH=path)
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
            "--master_addr=127.0.0.1", f"--master_port={_free_port()}",
            f"--max_restarts={restarts}", __file__, what, str(out)]  # fmt: skip
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    errors = [ln for ln in proc.stderr.splitlines() if "Error" in ln or "[rank" in ln]
-    assert proc.returncode == 0, "\n".join(errors[-40:]) or proc.stderr[-4000:]
+    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def torchrun(what: str, out: Path, restarts: int = 0) -> dict:
+    """Run ``what`` on two ranks; its results json. A launch whose rank dies by a signal
+    is tried once more, on a new port and in a fresh folder: once in CI (2026-12-22) a
+    rank got SIGABRT before training, and 3 + 4 reruns of this file (idle and beside a
+    busy core) all passed, so it is taken for a loopback launch race, not a result."""
+    proc = _torchrun_once(what, out, restarts)
+    if proc.returncode != 0 and "Signal" in proc.stderr:
+        out = out.parent / f"{out.name}_again"
+        out.mkdir()
+        proc = _torchrun_once(what, out, restarts)
+    assert proc.returncode == 0, proc.stderr[-6000:]
     return json.loads((out / f"{what}.json").read_text())
 
 
