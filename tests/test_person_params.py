@@ -19,9 +19,8 @@ def _full_train_groups() -> list[int]:
     cfg = generate.FULL_CONFIG
     _, split, mt_ids, or_ids = generate._identities(cfg, np.random.default_rng(cfg.seed))
     n = Counter()
-    for kind, who, _ in generate._jobs(cfg, mt_ids, or_ids):
-        s = generate.BUILDINGS[who][0] if kind == "neg" else split[who]
-        n[kind] += s == "train"
+    for job in generate._jobs(cfg, mt_ids, or_ids):
+        n[job[0]] += generate._job_split(job, split) == "train"
     return [n["or"], n["mt"], n["neg"]]
 
 

@@ -92,6 +92,13 @@ def _jobs(cfg: TwinConfig, mt_ids, or_ids) -> list[tuple[str, object, str | None
     return jobs
 
 
+def _job_split(job, split) -> str:
+    """The split a job's sample is written to: its building's for a non-person, else its
+    person's (``split``: identity -> split)."""
+    kind, who, _ = job
+    return BUILDINGS[who][0] if kind == "neg" else split[who]
+
+
 def _render_job(out: Path, cfg: TwinConfig, shapes, split, i: int, job) -> str | None:
     """Render and write sample ``i``; returns its count key ("mt/train", ...) or None.
 
@@ -99,11 +106,12 @@ def _render_job(out: Path, cfg: TwinConfig, shapes, split, i: int, job) -> str |
     and in any process and the twin is the same.
     """
     kind, who, posture = job
+    s_split = _job_split(job, split)
     srng = np.random.default_rng([cfg.seed, i])
     s = None
     for _ in range(5):  # a few tries if the subject left the image
         if kind == "neg":
-            s_split, kinds, _ = BUILDINGS[who]
+            kinds = BUILDINGS[who][1]
             s = object_sample(kinds[int(srng.integers(len(kinds)))], who, srng)
         else:
             spec = random_person(
@@ -111,7 +119,6 @@ def _render_job(out: Path, cfg: TwinConfig, shapes, split, i: int, job) -> str |
             )
             occlude = kind == "mt" and srng.random() < cfg.occlude_p
             s = person_sample(spec, srng, occlude=occlude, walking=kind == "or")
-            s_split = split[who]
         if s is not None:
             break
     if s is None:
