@@ -17,6 +17,7 @@ from perceptlab.io import (
     DataError,
     MissingFileError,
     _umask,
+    background_writes,
     cached_dir,
     clean_stale_temporaries,
     discard_cache,
@@ -298,3 +299,30 @@ def test_cached_dir_through_a_symlink_rebuilds_the_target(tmp_path):
     assert link.is_symlink() and (big / "data.txt").read_text() == "b"
     assert sorted(p.name for p in big.parent.iterdir()) == ["twin"]
     assert sorted(p.name for p in link.parent.iterdir()) == ["twin"]
+
+
+def test_background_writes_run_in_order_off_the_calling_thread():
+    import threading
+
+    done = []
+    with background_writes(max_pending=2) as submit:
+        for i in range(7):
+            submit(lambda k: done.append((k, threading.current_thread().name)), i)
+    assert [k for k, _ in done] == list(range(7))  # all finished when the block ends
+    assert all(name.startswith("perceptlab-writer") for _, name in done)
+
+
+def test_background_writes_reraise_the_first_failed_write(tmp_path):
+    def write(name):
+        if name == "b":
+            raise OSError(f"disk full writing {name}")
+        (tmp_path / name).write_text(name)
+
+    with pytest.raises(OSError, match="disk full writing b"):
+        with background_writes() as submit:
+            for name in "abc":
+                submit(write, name)
+    assert (tmp_path / "a").read_text() == "a"
+    with pytest.raises(ValueError, match="max_pending must be >= 1"):
+        with background_writes(max_pending=0):
+            pass

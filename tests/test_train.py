@@ -139,7 +139,7 @@ class Interrupt(Exception):
     pass
 
 
-def run_with_checkpoint(ckpt, epochs, interrupt_at=None, steps_per_epoch=None):
+def run_with_checkpoint(ckpt, epochs, interrupt_at=None, steps_per_epoch=None, every=1):
     model, opt, sched, train, val = setup(scheduler=True)
 
     def ev(model, loader, device):
@@ -151,7 +151,8 @@ def run_with_checkpoint(ckpt, epochs, interrupt_at=None, steps_per_epoch=None):
     calls = []
     return fit(model, train, loss_fn=xent, optimizer=opt, scheduler=sched, epochs=epochs,
                val_loader=val, evaluate=ev, select=("val_loss", "min"), checkpoint_dir=ckpt,
-               steps_per_epoch=steps_per_epoch, progress=False)  # fmt: skip
+               steps_per_epoch=steps_per_epoch, checkpoint_every=every,
+               progress=False)  # fmt: skip
 
 
 @pytest.mark.parametrize("steps_per_epoch", [None, 3])
@@ -177,6 +178,30 @@ def test_resume_after_interruption_matches_uninterrupted(tmp_path, steps_per_epo
     again = run_with_checkpoint(tmp_path / "cut", 4, steps_per_epoch=steps_per_epoch)
     assert again.resumed_from == 3 and strip(again.history) == strip(full.history)
     assert states_equal(again.best_state, full.best_state)
+
+
+def test_checkpoint_every_k_epochs_resumes_to_the_same_run(tmp_path, monkeypatch):
+    import perceptlab.train as train_pkg
+
+    written = []
+    real = train_pkg._write_checkpoint
+    monkeypatch.setattr(
+        train_pkg,
+        "_write_checkpoint",
+        lambda *a, epoch, **kw: (written.append(epoch), real(*a, epoch=epoch, **kw)),
+    )
+    full = run_with_checkpoint(tmp_path / "full", 7, every=3)
+    assert written == [2, 5, 6]  # every third epoch and the last
+    written.clear()
+    with pytest.raises(Interrupt):  # killed in epoch 5, before its checkpoint
+        run_with_checkpoint(tmp_path / "cut", 7, interrupt_at=5, every=3)
+    assert written == [2]
+    resumed = run_with_checkpoint(tmp_path / "cut", 7, every=3)
+    assert resumed.resumed_from == 2  # epochs 3 and 4 are trained again
+    assert strip(resumed.history) == strip(full.history)
+    assert states_equal(resumed.best_state, full.best_state)
+    with pytest.raises(ValueError, match="checkpoint_every must be >= 1"):
+        run_with_checkpoint(tmp_path / "bad", 2, every=0)
 
 
 def test_finished_run_that_is_not_extendable_drops_the_optimizer_state(tmp_path):

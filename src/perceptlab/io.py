@@ -290,6 +290,38 @@ def save_with(path: str | os.PathLike, writer: Callable[[Path], Any]) -> Path:
 # --------------------------------------------------------------------------- reading
 
 
+@contextmanager
+def background_writes(max_pending: int = 8) -> Iterator[Callable[..., None]]:
+    """Yield ``submit(fn, *args)``, which runs ``fn(*args)`` in one background thread, in
+    order, so that a generator encodes and writes one item while it computes the next
+    (cv2's PNG encoder and file writes release the GIL).
+
+    At most ``max_pending`` writes wait at a time (``submit`` blocks beyond that, bounding
+    the memory held). Leaving the block waits for every write; the first write that raised
+    is re-raised, at the latest there. If the block itself raises, writes not yet started
+    are dropped.
+    """
+    if max_pending < 1:
+        raise ValueError(f"max_pending must be >= 1, got {max_pending}")
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="perceptlab-writer")
+    pending: deque = deque()
+
+    def submit(fn: Callable[..., Any], *args: Any) -> None:
+        while len(pending) >= max_pending:
+            pending.popleft().result()
+        pending.append(pool.submit(fn, *args))
+
+    try:
+        yield submit
+        while pending:
+            pending.popleft().result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 def read_text(path: str | os.PathLike, what: str = "") -> str:
     """A text file as str, by one encoding policy: UTF-8, a leading BOM dropped.
 

@@ -91,6 +91,7 @@ def fit(
     steps_per_epoch: int | None = None,
     select=None,
     checkpoint_dir: str | Path | None = None,
+    checkpoint_every: int = 1,
     resume: bool = True,
     extendable: bool = True,
     seed: int = 0,
@@ -128,10 +129,15 @@ def fit(
         of every epoch are kept: in memory, or as ``epoch_XXXX.pt`` under
         ``checkpoint_dir``.
     checkpoint_dir, resume
-        After every epoch ``last.pt`` (everything needed to continue) and ``best.pt``
-        (weights of the selected epoch) are written atomically. With ``resume`` and a
-        ``last.pt`` present, training continues after its epoch. A checkpoint written for
+        ``last.pt`` (everything needed to continue) and ``best.pt`` (weights of the
+        selected epoch) are written atomically, see ``checkpoint_every``. With ``resume``
+        and a ``last.pt`` present, training continues after its epoch. A checkpoint written for
         another model, seed or ``steps_per_epoch`` raises ValueError naming the file.
+    checkpoint_every
+        Write ``last.pt`` and ``best.pt`` after every this many epochs and after the last
+        one. A fit of many sub-second epochs spends more time serialising and fsyncing
+        than training at 1; a resumed run retrains at most ``checkpoint_every - 1``
+        epochs, to the same result (the RNG state travels with the checkpoint).
     extendable
         True: a finished run's ``last.pt`` keeps the optimizer and scheduler states, so
         calling again with more ``epochs`` trains on. False: they are dropped at the last
@@ -163,6 +169,8 @@ def fit(
     """
 
     _check_arguments(epochs, scheduler_interval, loss_fn, step_fn, optimizer, steps_per_epoch)
+    if checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every must be >= 1 epoch, got {checkpoint_every}")
     check_select(select)
     device = torch.device(device)
     ctx = ddp.init(device) if distributed is not False else ddp.Context()
@@ -252,7 +260,8 @@ def fit(
                     scheduler.step()
             _record_epoch(prog, entry, model, select, keep_all, ckpt_dir if ctx.is_main else None)
 
-            if ckpt_dir is not None:
+            due = (epoch + 1) % checkpoint_every == 0 or epoch == epochs - 1
+            if ckpt_dir is not None and due:
                 _write_checkpoint(ckpt_dir, prog, ctx, epoch=epoch,
                                   finished=not extendable and epoch == epochs - 1, model=model,
                                   optimizer=optimizer, scheduler=scheduler,

@@ -106,6 +106,9 @@ def run_job(setup: Setup, job: NetJob) -> dict:
         batch_size=setup.batch_size,
         seed=job.seed,
         checkpoint_dir=ck,
+        # one write per network: a network takes about 20 CPU-s, and five writes of its
+        # 12 MB last.pt cost 0.5 s; a killed run retrains only the networks in flight
+        checkpoint_every=setup.epochs,
         fast=fp,
         history=hist,
     )

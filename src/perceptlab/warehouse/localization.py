@@ -160,10 +160,15 @@ def train_regressor(
     batch_size: int = 32,
     seed: int = 0,
     checkpoint_dir=None,
+    checkpoint_every: int = 10,
     progress: bool = False,
     desc: str = "train",
 ):
-    """Fit a (mu, log b) regressor with the Laplacian loss via perceptlab.train.fit."""
+    """Fit a (mu, log b) regressor with the Laplacian loss via perceptlab.train.fit.
+
+    ``checkpoint_every`` epochs: an epoch of these fits takes about 0.1 s on one core, and
+    writing ``last.pt`` after each one took a third of a 60-epoch fit.
+    """
     from perceptlab.train import fit
 
     torch.manual_seed(seed)
@@ -186,6 +191,7 @@ def train_regressor(
         epochs=epochs,
         seed=seed,
         checkpoint_dir=checkpoint_dir,
+        checkpoint_every=checkpoint_every,
         progress=progress,
         desc=desc,
     ).model

@@ -142,6 +142,7 @@ def train_network(
     lr: float = 1e-3,
     seed: int = 0,
     checkpoint_dir=None,
+    checkpoint_every: int = 1,
     progress: bool = False,
     fast=None,
     history: list | None = None,
@@ -151,6 +152,8 @@ def train_network(
     ``fast``: a :class:`perceptlab.accel.FastPath` (None: eager fp32); the forward passes
     run under its autocast. ``history``: a list that receives fit's per-epoch records
     (train loss, per-task losses and weights of a multi-task net), for the curves.
+    ``checkpoint_every``: epochs between the writes of ``checkpoint_dir`` (the last
+    epoch is always written).
 
     Adam (the paper: lr 1e-4, 300 epochs, halved every 100; here a larger rate and a
     handful of epochs, halved after two thirds, to fit a CPU budget). ``method`` is the
@@ -188,6 +191,7 @@ def train_network(
         steps_per_epoch=steps_per_epoch,
         seed=seed,
         checkpoint_dir=checkpoint_dir,
+        checkpoint_every=checkpoint_every,
         progress=progress,
         desc=f"{task}:{method}" if task == "multi" else task,
         fast=fast,

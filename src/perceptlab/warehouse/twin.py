@@ -30,7 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perceptlab.io import cached_dir, write_bytes, write_json, write_text
+from perceptlab.io import background_writes, cached_dir, write_bytes, write_json, write_text
 from perceptlab.sim import PinholeCamera, render
 from perceptlab.sim import sensors as sn
 from perceptlab.warehouse.depth import ground_truth_distance, validate_keypoint_depth
@@ -161,17 +161,15 @@ def write_twin(
         from tqdm.auto import tqdm
 
         frames = tqdm(frames, desc="rendering the warehouse twin")
-    for i in frames:
-        fr = render_frame(rng, camera)
-        name = f"{i:06d}"
-        split = "test" if i >= n_frames - n_test else "train"
-        _write_png(out / "rgb" / f"{name}.png", fr["rgb"][..., ::-1])
-        _write_png(out / "depth" / f"{name}.png", sn.quantize_depth(fr["depth"], DEPTH_SCALE))
-        _write_png(out / "freespace" / f"{name}.png", fr["free"].astype(np.uint8) * 255)
-        pairs[split].append(f"rgb/{name}.png freespace/{name}.png")
-        for p in fr["people"]:
-            rec = {"frame": name, "image": f"rgb/{name}.png", "depth_map": f"depth/{name}.png", **p}
-            lines[split].append(json.dumps(rec))
+    with background_writes() as submit:  # PNG encoding overlaps the next frame's render
+        for i in frames:
+            fr = render_frame(rng, camera)
+            name = f"{i:06d}"
+            split = "test" if i >= n_frames - n_test else "train"
+            _submit_images(submit, out, name, fr)
+            pairs[split].append(f"rgb/{name}.png freespace/{name}.png")
+            where = {"frame": name, "image": f"rgb/{name}.png", "depth_map": f"depth/{name}.png"}
+            lines[split] += [json.dumps({**where, **p}) for p in fr["people"]]
     write_json(
         out / "camera.json",
         {
@@ -190,6 +188,13 @@ def write_twin(
         write_text(out / f"annotations_{split}.jsonl", "".join(x + "\n" for x in lines[split]))
         write_text(out / f"freespace_{split}.txt", "".join(x + "\n" for x in pairs[split]))
     return out
+
+
+def _submit_images(submit, out: Path, name: str, fr: dict) -> None:
+    """Hand a frame's rgb, depth and free-space PNGs to ``submit(fn, *args)``."""
+    submit(_write_png, out / "rgb" / f"{name}.png", fr["rgb"][..., ::-1])
+    submit(_write_png, out / "depth" / f"{name}.png", sn.quantize_depth(fr["depth"], DEPTH_SCALE))
+    submit(_write_png, out / "freespace" / f"{name}.png", fr["free"].astype(np.uint8) * 255)
 
 
 def _write_png(path: Path, img: np.ndarray) -> None:
