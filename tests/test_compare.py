@@ -29,6 +29,7 @@ def test_leaves_flatten_dicts_and_lists():
         "/peak/fp32 matmul GFLOP/s",
         "/variants[2]/speedup",
         "/person_nets/donet/share_of_peak",
+        "/metrics/cpu_s_per_network/multi_equal_s0/train",
     ],
 )
 def test_clocks(path):

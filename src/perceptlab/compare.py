@@ -29,7 +29,7 @@ from pathlib import Path
 
 # Leaf names that hold a clock rather than a result: they differ between any two runs.
 _CLOCK_WORDS = {
-    *("time", "times", "wall", "date", "commit", "runtime", "elapsed", "seconds"),
+    *("time", "times", "wall", "date", "commit", "runtime", "elapsed", "seconds", "cpu"),
     *("throughput", "latency", "speedup", "gflop", "gflops", "ms", "us", "hz", "fps", "peak"),
 }
 # Words of a row's label that make the row a timing; not "runtime", which names ONNX Runtime.
@@ -56,8 +56,8 @@ def leaves(obj, path: str = "") -> dict[str, object]:
 
 def is_clock(path: str) -> bool:
     """Whether a leaf path names a clock reading or a speed: a word of a key such as
-    ``time``, ``date``, ``ms``, ``hz`` or ``speedup`` (``render_ms_one_frame``,
-    ``donet_fast_hz``), or ``s`` ending one (``runtime_s``, ``samples_per_s``). Words are
+    ``time``, ``date``, ``cpu``, ``ms``, ``hz`` or ``speedup`` (``render_ms_one_frame``,
+    ``donet_fast_hz``, ``cpu_s_per_network``), or ``s`` ending one (``runtime_s``, ``samples_per_s``). Words are
     split at non-letters, so ``params`` or ``orientation_mae_deg`` are not clocks."""
     for key in re.split(r"[/\[\]]+", path.lower()):
         words = [w for w in re.split(r"[^a-z0-9]+", key) if w]
