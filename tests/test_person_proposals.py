@@ -156,3 +156,24 @@ def test_vectorised_proposer_matches_the_point_cloud_route():
     padded = np.zeros((9, 11), bool)
     padded[1:-1, 1:-1] = grid
     assert np.array_equal(_dilate3(padded), ndimage.binary_dilation(grid, np.ones((3, 3), bool)))
+
+
+def test_proposals_are_the_clusters_that_a_scan_of_the_id_image_keeps():
+    from scipy import ndimage
+
+    frame, T = _scene()
+    rp = RegionProposer(KINECT2)
+    plane = plane_from_pose(T)
+    props, _, clusters = rp.propose(frame.depth, plane, return_labels=True)
+    depth = frame.depth.astype(np.float32)
+    heights = rp.camera.rays @ plane[0] * depth + plane[1]
+    expected = []
+    for k, sl in enumerate(ndimage.find_objects(clusters), start=1):
+        m = clusters[sl] == k if sl is not None else None
+        if m is None or m.sum() < rp.min_points or heights[sl][m].max() < rp.min_top:
+            continue  # too few points, or nothing reaching min_top
+        box = (sl[1].start, sl[0].start, sl[1].stop, sl[0].stop)
+        expected.append((box, int(m.sum()), m.tobytes(), float(depth[sl][m].mean())))
+    got = [(p.box, p.n_points, p.mask.tobytes(), p.mean_depth) for p in props]
+    assert got == expected and len(got) >= 2
+    assert len(got) < clusters.max()  # some clusters were dropped by the two rules

@@ -198,15 +198,23 @@ class RegionProposer:
         heights = _ray_dot(u, v, n)
         heights *= depth  # in place: the same products as depth * ray_dot, one buffer
         heights += d
+        # points above the ground band (object or fixed structure): the label image's
+        # ``labels >= OBJECT`` without building it (it is built only when asked for)
+        above = heights >= self.ground_tol
+        above &= valid
+        clusters, points, ids = self._clusters(u, v, depth, heights, above, n)
+        props = self._boxes(clusters, depth, heights, points, ids)
+        if not return_labels:
+            return props
         labels = label_points(
             heights, valid, ground_tol=self.ground_tol, fixed_height=self.fixed_height
         )
-        clusters = self._clusters(u, v, depth, labels, n)
-        props = self._boxes(clusters, depth, heights)
-        return (props, labels, clusters) if return_labels else props
+        return props, labels, clusters
 
-    def _clusters(self, u, v, depth, labels: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """Cluster id per pixel (0 = none) from the ground histogram of object points."""
+    def _clusters(self, u, v, depth, heights, above: np.ndarray, n: np.ndarray):
+        """Cluster id per pixel (0 = none) from the ground histogram of object points;
+        ``above`` (H, W): the points above the ground band. Returns the (H, W) ids and,
+        for the clustered points alone, their flat indices and ids."""
         # two in-plane axes: the camera's viewing direction and the right, both flattened
         e1 = np.array([0.0, 0.0, 1.0]) - n[2] * n
         e1 /= np.linalg.norm(e1)
@@ -215,17 +223,24 @@ class RegionProposer:
         n1, n2 = int(np.ceil(r / self.cell)), int(np.ceil(2 * r / self.cell))
 
         # ground-plane cell of every object or structure point, in one pass over them; the
-        # ray dot products are gathered per row and column (the same sums as _ray_dot)
-        sel = np.flatnonzero(labels.ravel() >= OBJECT)
-        rows, cols = np.divmod(sel, labels.shape[1])
+        # ray dot products are gathered per column and repeated per row (the same sums as
+        # _ray_dot): the points come in row-major order, so a row's term is the same for
+        # its run of points and no row index has to be divided out of the flat one
+        sel = np.flatnonzero(above)
+        per_image_row = np.count_nonzero(above, axis=1)
+        width = depth.shape[1]
+        cols = sel - np.repeat(np.arange(len(per_image_row)) * width, per_image_row)
         d = depth.ravel()[sel].astype(float)
-        a1 = (u * e1[0])[cols] + (v * e1[1] + e1[2])[rows]
-        a2 = (u * e2[0])[cols] + (v * e2[1] + e2[2])[rows]
-        i = np.floor(d * a1 / self.cell).astype(np.int64)
-        j = np.floor((d * a2 + r) / self.cell).astype(np.int64)
+        per_col = np.stack([u * e1[0], u * e2[0]])
+        per_row = np.stack([v * e1[1] + e1[2], v * e2[1] + e2[2]])
+        a = np.take(per_col, cols, axis=1)
+        a += np.repeat(per_row, per_image_row, axis=1)
+        a *= d
+        i = np.floor(a[0] / self.cell).astype(np.int64)
+        j = np.floor((a[1] + r) / self.cell).astype(np.int64)
         inside = (i >= 0) & (i < n1) & (j >= 0) & (j < n2)
         cell = np.where(inside, i * n2 + j, -1)
-        is_obj = labels.ravel()[sel] == OBJECT
+        is_obj = ~(heights.ravel()[sel] > self.fixed_height)  # not STRUCTURE
         obj_cells, s_cells = cell[is_obj], cell[~is_obj]
         hist = np.bincount(obj_cells[obj_cells >= 0], minlength=n1 * n2)
         struct = np.zeros(n1 * n2, bool)
@@ -239,25 +254,37 @@ class RegionProposer:
         occupied = (hist >= self.min_cell_points) & ~fixed
         comp, _ = ndimage.label(occupied.reshape(n1, n2), structure=np.ones((3, 3)))
         comp = comp.ravel()
-        out = np.zeros(labels.shape, np.int32)
-        out.ravel()[sel[is_obj]] = np.where(obj_cells >= 0, comp[np.maximum(obj_cells, 0)], 0)
-        return out
+        out = np.zeros(depth.shape, np.int32)
+        ids = np.where(obj_cells >= 0, comp[np.maximum(obj_cells, 0)], 0).astype(np.int32)
+        points = sel[is_obj]
+        out.ravel()[points] = ids
+        keep = ids > 0
+        return out, points[keep], ids[keep]
 
-    def _boxes(self, clusters: np.ndarray, depth: np.ndarray, heights: np.ndarray):
+    def _boxes(self, clusters, depth, heights, points: np.ndarray, ids: np.ndarray):
+        """Proposals of the clusters with enough points reaching high enough. The boxes,
+        point counts and tops come from the clustered points' flat indices ``points`` and
+        ids ``ids`` (a few reductions, not a scan of the image per cluster, nor
+        ``ndimage.find_objects``'s scan of it); only the survivors get a mask."""
+        k_max = int(ids.max()) if len(ids) else 0
+        width = clusters.shape[1]
+        rows = points // width
+        cols = points - rows * width
+        big = np.iinfo(np.int64).max
+        y0, x0 = np.full(k_max + 1, big), np.full(k_max + 1, big)
+        y1, x1 = np.full(k_max + 1, -1), np.full(k_max + 1, -1)
+        top = np.full(k_max + 1, -np.inf)
+        for ufunc, acc, values in ((np.minimum, y0, rows), (np.minimum, x0, cols),
+                                   (np.maximum, y1, rows), (np.maximum, x1, cols),
+                                   (np.maximum, top, heights.ravel()[points])):  # fmt: skip
+            ufunc.at(acc, ids, values)
+        count = np.bincount(ids, minlength=k_max + 1)
         props = []
-        for k, sl in enumerate(ndimage.find_objects(clusters), start=1):
-            if sl is None:
-                continue
+        for k in np.flatnonzero((count >= max(self.min_points, 1)) & (top >= self.min_top)):
+            box = (int(x0[k]), int(y0[k]), int(x1[k]) + 1, int(y1[k]) + 1)
+            sl = np.s_[box[1] : box[3], box[0] : box[2]]
             m = clusters[sl] == k
-            npts = int(m.sum())
-            if npts < self.min_points or heights[sl][m].max() < self.min_top:
-                continue
-            ys, xs = sl
-            props.append(
-                Proposal(
-                    (xs.start, ys.start, xs.stop, ys.stop), m, npts, float(depth[sl][m].mean())
-                )
-            )
+            props.append(Proposal(box, m, int(count[k]), float(depth[sl][m].mean())))
         return props
 
 
