@@ -57,8 +57,9 @@ def leaves(obj, path: str = "") -> dict[str, object]:
 def is_clock(path: str) -> bool:
     """Whether a leaf path names a clock reading or a speed: a word of a key such as
     ``time``, ``date``, ``cpu``, ``ms``, ``hz`` or ``speedup`` (``render_ms_one_frame``,
-    ``donet_fast_hz``, ``cpu_s_per_network``), or ``s`` ending one (``runtime_s``, ``samples_per_s``). Words are
-    split at non-letters, so ``params`` or ``orientation_mae_deg`` are not clocks."""
+    ``donet_fast_hz``, ``cpu_s_per_network``), or ``s`` ending one (``runtime_s``,
+    ``samples_per_s``). Words are split at non-letters, so ``params`` or
+    ``orientation_mae_deg`` are not clocks."""
     for key in re.split(r"[/\[\]]+", path.lower()):
         words = [w for w in re.split(r"[^a-z0-9]+", key) if w]
         if words and (words[-1] in _LAST_WORD_UNITS or _CLOCK_WORDS.intersection(words)):
