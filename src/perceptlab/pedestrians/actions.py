@@ -167,7 +167,8 @@ def predict_proba(
     model: nn.Module, X: np.ndarray, batch_size: int = 64, device: str = "cpu"
 ) -> np.ndarray:
     """Softmax scores (N, classes) of samples X (N, 3, T, 18, M), in eval mode."""
-    model.eval()
+    if any(m.training for m in model.modules()):  # eval() walks every module: 1 ms a call
+        model.eval()
     out = [
         torch.softmax(
             model(torch.from_numpy(np.ascontiguousarray(X[i : i + batch_size])).to(device)), 1

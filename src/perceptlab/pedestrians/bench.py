@@ -1,16 +1,23 @@
 """``make bench`` for paper 002: end-to-end frames/s for 1, 5 and 9 pedestrians.
 
 The thesis's experiment (sections 5.1, 5.5, Figure 5.8) on our pipeline, from keypoints
-on (no pose estimator here): ST-GCN per pedestrian, one forward pass each vs all in one
-batch, with head pose and distances, 20-frame tracks, random weights (speed does not
-depend on them), on the CPU with one thread (on a shared machine two OpenMP threads ran
-ten times slower than one; set ``threads`` for an idle one). Also the pose tracker's
-frames/s for the same crowds (one global assignment per frame).
+on (no pose estimator here): ST-GCN per pedestrian, one forward pass each, all in one
+batch, or streaming (:class:`.pipeline.StreamingActions`: ST-GCN on one pedestrian per
+frame, the others' decisions held), with head pose and distances, 20-frame tracks,
+random weights (speed does not depend on them), on the CPU with one thread (on a shared
+machine two OpenMP threads ran ten times slower than one; set ``threads`` for an idle
+one). Also the pose tracker's frames/s for the same crowds (one global assignment per
+frame).
 """
 
 from __future__ import annotations
 
-from perceptlab.pedestrians.pipeline import build_frame, build_models, run_pipeline
+from perceptlab.pedestrians.pipeline import (
+    StreamingActions,
+    build_frame,
+    build_models,
+    run_pipeline,
+)
 from perceptlab.pedestrians.tracking import track_frames
 from perceptlab.profiling.timing import measure_latency
 
@@ -18,27 +25,34 @@ from perceptlab.profiling.timing import measure_latency
 def run(quick: bool = False, threads: int = 1) -> dict:
     """Frames/s and median ms per frame of the pipeline and the tracker for 1, 5, 9 people.
 
-    Pipeline keys ``{full|tiny}_{n}_pedestrians_{one_by_one|batched}_{fps|median_ms}``
-    for the full and the tiny ST-GCN; tracker keys ``tracker_{n}_pedestrians_fps`` over
-    20-frame tracks. 10 timed repeats after one warm-up (3 with ``quick``).
+    Pipeline keys ``{size}_{n}_pedestrians_{mode}_{fps|median_ms}`` for the full and the
+    tiny ST-GCN (size) and the modes one_by_one, batched and streaming, and
+    ``{size}_streaming_fps_ratio_9_to_1`` (the thesis: 35 / 45 = 0.78, batched); tracker
+    keys ``tracker_{n}_pedestrians_fps`` over 20-frame tracks. 10 timed repeats after one
+    warm-up (3 with ``quick``).
     """
     out: dict = {"threads": threads, "track_frames": 20}
     for size in ("full", "tiny"):
         models = build_models(tiny=size == "tiny", seed=0)
         for n in (1, 5, 9):
             frame, ids, _ = build_frame(n, seed=n)
-            for batched in (False, True):
+            stream = StreamingActions(models, budget=1)  # warm-up: everyone new
+            for mode, kw in (("one_by_one", {"batched": False}), ("batched", {"batched": True}),
+                             ("streaming", {"stream": stream})):  # fmt: skip
                 lat = measure_latency(
-                    lambda f=frame, i=ids, b=batched, m=models: run_pipeline(
-                        f, m, batched=b, ids=i
-                    ),
+                    lambda f=frame, i=ids, k=kw, m=models: run_pipeline(f, m, ids=i, **k),
                     warmup=1,
                     repeats=3 if quick else 10,
                     threads=threads,
                 )
-                key = f"{size}_{n}_pedestrians_{'batched' if batched else 'one_by_one'}"
+                key = f"{size}_{n}_pedestrians_{mode}"
                 out[f"{key}_fps"] = round(1e3 / lat["median_ms"], 2)
                 out[f"{key}_median_ms"] = round(lat["median_ms"], 2)
+        out[f"{size}_streaming_fps_ratio_9_to_1"] = round(
+            out[f"{size}_1_pedestrians_streaming_median_ms"]
+            / out[f"{size}_9_pedestrians_streaming_median_ms"],
+            3,
+        )
     for n in (1, 5, 9):
         frame, _, _ = build_frame(n, seed=n)
         frames = list(frame.transpose(1, 0, 2, 3))  # (T, P, 18, 3): one entry per frame

@@ -10,6 +10,7 @@ one by one vs batched) and profiled without any data on disk.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -231,25 +232,12 @@ def run_pipeline(
         )
     K_head = camera_matrix(models.image_size)
     K_metric = K_head if models.K is None else np.asarray(models.K)
-    pairs = pair_distances(kp, K_metric, models.torso_prior_m)
+    dists: list[list[dict]] = [[] for _ in range(P)]
+    for d in pair_distances(kp, K_metric, models.torso_prior_m):  # pairs in (i, j) order
+        for p, q in ((d["i"], d["j"]), (d["j"], d["i"])):
+            dists[p].append(_distance_record(ids[p], ids[q], d))
     records = []
     for p in range(P):
-        dists = []
-        for d in pairs:
-            if p not in (d["i"], d["j"]):
-                continue
-            other = ids[d["j"] if d["i"] == p else d["i"]]
-            plane, metres = d["image_plane_m"], d["metric_m"]
-            dists.append(
-                {
-                    "to": other,
-                    "image_plane_m": None if not np.isfinite(plane) else round(plane, 2),
-                    "metric_m": None if not np.isfinite(metres) else round(metres, 2),
-                    # the thesis's sentence quotes its image-plane centroid distance
-                    "text": f"Distance between Person ID {ids[p]} and Person {other} is "
-                    + (f"{plane:.2f}m" if np.isfinite(plane) else "unknown"),
-                }
-            )
         k = int(probs[p].argmax())
         records.append(
             {
@@ -257,7 +245,19 @@ def run_pipeline(
                 "action": models.actions[k],
                 "action_score": round(float(probs[p, k]), 3),
                 "head_direction": _head_record(estimate_head_pose(kp[p, -1], K_head)),
-                "distances": dists,
+                "distances": dists[p],
             }
         )
     return records
+
+
+def _distance_record(me: int, other: int, pair: dict) -> dict:
+    plane, metres = pair["image_plane_m"], pair["metric_m"]
+    return {
+        "to": other,
+        "image_plane_m": None if not math.isfinite(plane) else round(plane, 2),
+        "metric_m": None if not math.isfinite(metres) else round(metres, 2),
+        # the thesis's sentence quotes its image-plane centroid distance
+        "text": f"Distance between Person ID {me} and Person {other} is "
+        + (f"{plane:.2f}m" if math.isfinite(plane) else "unknown"),
+    }

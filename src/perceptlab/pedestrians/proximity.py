@@ -95,19 +95,11 @@ def person_geometry(
     """
     tracks = np.asarray(tracks, float)
     c = centroid(tracks[:, -1])
-    with np.errstate(all="ignore"):
-        l_px = (
-            np.array(
-                [
-                    np.nanmedian(torso_length_px(t))
-                    if np.isfinite(torso_length_px(t)).any()
-                    else np.nan
-                    for t in tracks
-                ]
-            )
-            if len(tracks)
-            else np.zeros(0)
-        )
+    torso = torso_length_px(tracks)  # (P, T), all people at once
+    seen = np.isfinite(torso).any(1)
+    l_px = np.full(len(tracks), np.nan)
+    if seen.any():  # a track without any torso stays NaN (nanmedian would warn)
+        l_px[seen] = np.nanmedian(torso[seen], axis=1)
     mpp = torso_prior_m / l_px
     f = 0.5 * (K[0, 0] + K[1, 1])
     z = f * mpp
@@ -125,20 +117,16 @@ def pair_distances(
     """All pairs (i < j) of pedestrian tracks -> [{"i", "j", "image_px", "image_plane_m",
     "metric_m"}]; NaN where a person lacks a centroid or torso. No pairs for P < 2."""
     c, mpp, xyz = person_geometry(tracks, K, torso_prior_m)
-    out = []
-    for i in range(len(c)):
-        for j in range(i + 1, len(c)):
-            px = float(np.linalg.norm(c[i] - c[j]))
-            out.append(
-                {
-                    "i": i,
-                    "j": j,
-                    "image_px": px,
-                    "image_plane_m": px * float(np.mean([mpp[i], mpp[j]])),
-                    "metric_m": float(np.linalg.norm(xyz[i] - xyz[j])),
-                }
-            )
-    return out
+    i, j = np.triu_indices(len(c), k=1)  # (0, 1), (0, 2), ..., (1, 2), ...
+    px = np.linalg.norm(c[i] - c[j], axis=-1)
+    plane = px * ((mpp[i] + mpp[j]) / 2)
+    metric = np.linalg.norm(xyz[i] - xyz[j], axis=-1)
+    return [
+        {"i": a, "j": b, "image_px": p, "image_plane_m": q, "metric_m": m}
+        for a, b, p, q, m in zip(
+            i.tolist(), j.tolist(), px.tolist(), plane.tolist(), metric.tolist(), strict=True
+        )
+    ]
 
 
 def ground_positions(
