@@ -264,8 +264,8 @@ class RegionProposer:
     def _boxes(self, clusters, depth, heights, points: np.ndarray, ids: np.ndarray):
         """Proposals of the clusters with enough points reaching high enough. The boxes,
         point counts and tops come from the clustered points' flat indices ``points`` and
-        ids ``ids`` (a few reductions, not a scan of the image per cluster, nor
-        ``ndimage.find_objects``'s scan of it); only the survivors get a mask."""
+        ids ``ids`` (a few reductions over the points, cheaper than
+        ``ndimage.find_objects``' scan of the whole id image); only survivors get a mask."""
         k_max = int(ids.max()) if len(ids) else 0
         width = clusters.shape[1]
         rows = points // width
