@@ -287,9 +287,6 @@ def save_with(path: str | os.PathLike, writer: Callable[[Path], Any]) -> Path:
     return Path(path)
 
 
-# --------------------------------------------------------------------------- reading
-
-
 @contextmanager
 def background_writes(max_pending: int = 8) -> Iterator[Callable[..., None]]:
     """Yield ``submit(fn, *args)``, which runs ``fn(*args)`` in one background thread, in
@@ -320,6 +317,9 @@ def background_writes(max_pending: int = 8) -> Iterator[Callable[..., None]]:
             pending.popleft().result()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+# --------------------------------------------------------------------------- reading
 
 
 def read_text(path: str | os.PathLike, what: str = "") -> str:
