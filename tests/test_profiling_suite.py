@@ -94,15 +94,16 @@ def test_multi_vs_single_ratios_from_parameter_counts():
     assert res["singles_ms"] == pytest.approx(sum(s["median_ms"] for s in res["singles"].values()))
 
 
-def test_fps_sweep_passes_the_count_and_inverts_latency():
-    seen = []
+def test_fps_sweep_passes_the_count_interleaves_and_inverts_latency():
+    seen, calls = [], []
 
     def make_frame(n):
         seen.append(n)
-        return lambda: sum(range(1000 * n))
+        return lambda: (calls.append(n), sum(range(1000 * n)))
 
-    out = su.fps_sweep(make_frame, (1, 3), warmup=0, repeats=3)
+    out = su.fps_sweep(make_frame, (1, 3), warmup=1, repeats=3)
     assert seen == [1, 3] and list(out) == ["1", "3"]
+    assert calls == [1, 3] + [1, 3] * 3  # warm-up of each, then rounds over the counts
     for v in out.values():
         assert math.isfinite(v["fps"]) and v["fps"] == pytest.approx(1000 / v["median_ms"])
 

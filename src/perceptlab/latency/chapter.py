@@ -198,7 +198,7 @@ def pedestrian_fps(S, ped) -> dict[str, dict]:
             S.people_counts,
             threads=S.ratio_threads,
             warmup=S.warmup,
-            repeats=S.repeats,
+            repeats=S.fps_repeats,
         )
         for n, v in sweep.items():
             out.setdefault(n, {})[mode] = v["fps"]
@@ -211,7 +211,7 @@ def pedestrian_fps(S, ped) -> dict[str, dict]:
         S.people_counts,
         threads=S.ratio_threads,
         warmup=max(S.warmup, 1),
-        repeats=S.repeats,
+        repeats=S.fps_repeats,
     )
     for n, v in sweep.items():
         out[n]["streaming"] = v["fps"]

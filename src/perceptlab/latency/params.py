@@ -50,6 +50,8 @@ DECLARED = Params(
           help="person boxes per frame for their keypoint head"),
     Param("people_counts", [1, 5, 9], kind="list", item="int", lo=1, hi=100,
           help="pedestrians per frame (paper 002, Figs. 5.2 and 5.8)"),
+    Param("fps_repeats", {"tiny": 2, "full": 30}, kind="int", lo=1, hi=10000,
+          help="timed frames per people count of the FPS sweeps (the counts interleaved)"),
     Param("stage_repeats", {"tiny": 2, "full": 10}, kind="int", lo=1, hi=1000,
           help="cProfile runs of the largest pedestrian frame"),
     Param("stream_budget", 1, kind="int", lo=1, hi=100,

@@ -236,13 +236,12 @@ def fps_sweep(
     repeats: int = 10,
 ) -> dict[str, dict]:
     """``{str(n): {fps, median_ms, iqr_ms}}``: ``make_frame(n)`` returns a callable that
-    processes one frame with ``n`` people; FPS = 1000 / its median latency."""
-    out = {}
-    for n in counts:
-        lat = measure_latency(make_frame(int(n)), warmup=warmup, repeats=repeats, threads=threads)
-        out[str(n)] = {
-            "fps": 1000.0 / lat["median_ms"],
-            "median_ms": lat["median_ms"],
-            "iqr_ms": lat["iqr_ms"],
-        }
-    return out
+    processes one frame with ``n`` people; FPS = 1000 / its median latency. The counts are
+    timed in interleaved rounds (1, 5, 9, 1, 5, 9, ...), so a ratio such as FPS(9) / FPS(1)
+    does not pick up the machine's drift between one count's block and the next."""
+    fns = {str(n): make_frame(int(n)) for n in counts}
+    lat = interleaved_latency(fns, warmup=warmup, repeats=repeats, threads=threads)
+    return {
+        k: {"fps": 1000.0 / v["median_ms"], "median_ms": v["median_ms"], "iqr_ms": v["iqr_ms"]}
+        for k, v in lat.items()
+    }
