@@ -19,7 +19,7 @@ from perceptlab.pedestrians.pipeline import (
     run_pipeline,
 )
 from perceptlab.pedestrians.tracking import track_frames
-from perceptlab.profiling.timing import measure_latency
+from perceptlab.profiling.timing import interleaved_latency, measure_latency
 
 
 def run(quick: bool = False, threads: int = 1) -> dict:
@@ -28,26 +28,32 @@ def run(quick: bool = False, threads: int = 1) -> dict:
     Pipeline keys ``{size}_{n}_pedestrians_{mode}_{fps|median_ms}`` for the full and the
     tiny ST-GCN (size) and the modes one_by_one, batched and streaming, and
     ``{size}_streaming_fps_ratio_9_to_1`` (the thesis: 35 / 45 = 0.78, batched); tracker
-    keys ``tracker_{n}_pedestrians_fps`` over 20-frame tracks. 10 timed repeats after one
-    warm-up (3 with ``quick``).
+    keys ``tracker_{n}_pedestrians_fps`` over 20-frame tracks. The pipeline: 20 timed
+    rounds over the counts after one warm-up each (3 with ``quick``); the tracker: 10.
     """
     out: dict = {"threads": threads, "track_frames": 20}
+    counts = (1, 5, 9)
+    crowds = {n: build_frame(n, seed=n)[:2] for n in counts}  # (tracks, ids)
     for size in ("full", "tiny"):
         models = build_models(tiny=size == "tiny", seed=0)
-        for n in (1, 5, 9):
-            frame, ids, _ = build_frame(n, seed=n)
-            stream = StreamingActions(models, budget=1)  # warm-up: everyone new
-            for mode, kw in (("one_by_one", {"batched": False}), ("batched", {"batched": True}),
-                             ("streaming", {"stream": stream})):  # fmt: skip
-                lat = measure_latency(
-                    lambda f=frame, i=ids, k=kw, m=models: run_pipeline(f, m, ids=i, **k),
-                    warmup=1,
-                    repeats=3 if quick else 10,
-                    threads=threads,
-                )
-                key = f"{size}_{n}_pedestrians_{mode}"
-                out[f"{key}_fps"] = round(1e3 / lat["median_ms"], 2)
-                out[f"{key}_median_ms"] = round(lat["median_ms"], 2)
+        streams = {n: StreamingActions(models, budget=1) for n in counts}  # warm-up: all new
+        for mode in ("one_by_one", "batched", "streaming"):
+            kw = {n: {"stream": streams[n]} if mode == "streaming" else
+                  {"batched": mode == "batched"} for n in counts}  # fmt: skip
+            # the counts in interleaved rounds: their ratio does not pick up load drift
+            calls = {
+                n: lambda c=crowds[n], m=models, k=kw[n]: run_pipeline(c[0], m, ids=c[1], **k)
+                for n in counts
+            }
+            lat = interleaved_latency(
+                calls,
+                warmup=1,
+                repeats=3 if quick else 20,
+                threads=threads,
+            )
+            for n, v in lat.items():
+                out[f"{size}_{n}_pedestrians_{mode}_fps"] = round(1e3 / v["median_ms"], 2)
+                out[f"{size}_{n}_pedestrians_{mode}_median_ms"] = round(v["median_ms"], 2)
         out[f"{size}_streaming_fps_ratio_9_to_1"] = round(
             out[f"{size}_1_pedestrians_streaming_median_ms"]
             / out[f"{size}_9_pedestrians_streaming_median_ms"],
