@@ -38,13 +38,8 @@ def run(quick: bool = False, threads: int = 1) -> dict:
         models = build_models(tiny=size == "tiny", seed=0)
         streams = {n: StreamingActions(models, budget=1) for n in counts}  # warm-up: all new
         for mode in ("one_by_one", "batched", "streaming"):
-            kw = {n: {"stream": streams[n]} if mode == "streaming" else
-                  {"batched": mode == "batched"} for n in counts}  # fmt: skip
             # the counts in interleaved rounds: their ratio does not pick up load drift
-            calls = {
-                n: lambda c=crowds[n], m=models, k=kw[n]: run_pipeline(c[0], m, ids=c[1], **k)
-                for n in counts
-            }
+            calls = {n: _pipeline_call(crowds[n], models, mode, streams[n]) for n in counts}
             lat = interleaved_latency(
                 calls,
                 warmup=1,
@@ -59,11 +54,18 @@ def run(quick: bool = False, threads: int = 1) -> dict:
             / out[f"{size}_9_pedestrians_streaming_median_ms"],
             3,
         )
-    for n in (1, 5, 9):
-        frame, _, _ = build_frame(n, seed=n)
-        frames = list(frame.transpose(1, 0, 2, 3))  # (T, P, 18, 3): one entry per frame
+    for n in counts:
+        frames = list(crowds[n][0].transpose(1, 0, 2, 3))  # (T, P, 18, 3): one per frame
         lat = measure_latency(
             lambda f=frames: track_frames(f), warmup=1, repeats=3 if quick else 10, threads=threads
         )
         out[f"tracker_{n}_pedestrians_fps"] = round(len(frames) * 1e3 / lat["median_ms"], 1)
     return out
+
+
+def _pipeline_call(crowd, models, mode: str, stream: StreamingActions):
+    """One frame of the pipeline for ``crowd`` = (tracks, ids) in ``mode`` (one_by_one,
+    batched or streaming through ``stream``), as a callable of no arguments."""
+    tracks, ids = crowd
+    kw = {"stream": stream} if mode == "streaming" else {"batched": mode == "batched"}
+    return lambda: run_pipeline(tracks, models, ids=ids, **kw)
