@@ -36,6 +36,40 @@ def test_ransac_recovers_a_plane_among_outliers():
         ransac_ground_plane(np.c_[np.zeros(50), rng.normal(size=50), rng.normal(size=50)], rng)
 
 
+def _reference_ransac(points, rng, iterations=80, threshold=0.04, n_sample=4000):
+    """RANSAC written candidate by candidate, with the proposer's random draws."""
+    sub = points[rng.choice(len(points), min(n_sample, len(points)), replace=False)]
+    tri = sub[rng.integers(0, len(sub), (iterations, 3))]
+    up, best, best_count = np.array([0.0, -1.0, 0.0]), None, -1
+    for a, b, c in tri:
+        n = np.cross(b - a, c - a)
+        if np.linalg.norm(n) <= 1e-9:
+            continue
+        n = n / np.linalg.norm(n) * (1 if n @ up >= 0 else -1)
+        d = -n @ a
+        if n @ up <= np.cos(np.deg2rad(30.0)) or d <= 0:
+            continue
+        count = int((np.abs(sub @ n + d) < threshold).sum())
+        if count > best_count:
+            best, best_count = (n, d), count
+    inl = sub[np.abs(sub @ best[0] + best[1]) < threshold]
+    n = np.linalg.svd(inl - inl.mean(0))[2][-1]
+    n = n if n @ up > 0 else -n
+    return n, -n @ inl.mean(0)
+
+
+def test_ransac_scores_every_candidate_like_a_loop_over_them():
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        tilt = rng.uniform(-0.3, 0.3)
+        xz = rng.uniform(-4, 4, (3000, 2))
+        y = 1.1 + np.tan(tilt) * xz[:, 1] + rng.normal(0, 0.01, 3000)
+        pts = np.vstack([np.c_[xz[:, 0], y, xz[:, 1]], rng.uniform(-4, 4, (2000, 3))])
+        n, d = ransac_ground_plane(pts, np.random.default_rng(seed))
+        n_ref, d_ref = _reference_ransac(pts, np.random.default_rng(seed))
+        assert np.allclose(n, n_ref, atol=1e-12) and d == pytest.approx(d_ref, abs=1e-12)
+
+
 def test_plane_from_pose_gives_camera_height():
     T = robot_camera(height=1.3, pitch_deg=8.0)
     n, d = plane_from_pose(T)
@@ -156,6 +190,26 @@ def test_vectorised_proposer_matches_the_point_cloud_route():
     padded = np.zeros((9, 11), bool)
     padded[1:-1, 1:-1] = grid
     assert np.array_equal(_dilate3(padded), ndimage.binary_dilation(grid, np.ones((3, 3), bool)))
+
+
+def test_points_past_the_histogram_grid_join_no_cluster():
+    # a wall 11.5 m away seen by a camera pitched 0.6 rad down: its lowest rows lie at
+    # object height, and past the grid's far edge (12 m) along the flattened view axis;
+    # the left half sees nothing but a low box 10 m away, which stays within it
+    rp = RegionProposer(KINECT2)
+    depth = np.full((KINECT2.height, KINECT2.width), 11.5, np.float32)
+    depth[:, :256] = 0.0
+    depth[-8:, :256] = 10.0
+    n = np.array([0.0, -np.cos(0.6), np.sin(0.6)])
+    props, labels, clusters = rp.propose(depth, (n, 1.2), return_labels=True)
+    ref_labels, ref_clusters = _reference_clusters(rp, depth, (n, 1.2))
+    assert np.array_equal(labels, ref_labels) and np.array_equal(clusters, ref_clusters)
+    e1 = np.array([0.0, 0.0, 1.0]) - n[2] * n
+    forward = (rp.camera.rays * depth[..., None]) @ (e1 / np.linalg.norm(e1))
+    past = (labels == OBJECT) & (forward >= rp.max_range)
+    assert past.sum() > 1000 and not clusters[past].any()
+    # the box: one proposal (the cells beside the wall's are dropped with it)
+    assert len(props) == 1 and props[0].box[1::2] == (416, 424) and clusters[-8:, :200].all()
 
 
 def test_proposals_are_the_clusters_that_a_scan_of_the_id_image_keeps():

@@ -75,6 +75,13 @@ def _ray_dot(u: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
     return (u * a[0])[None, :] + (v * a[1] + a[2])[:, None]
 
 
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, term for term the same, without its array set-up."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 def _dilate3(padded: np.ndarray) -> np.ndarray:
     """3x3 binary dilation of ``padded[1:-1, 1:-1]`` (its one-cell frame must be False)."""
     h, w = padded.shape[0] - 2, padded.shape[1] - 2
@@ -122,12 +129,18 @@ def ransac_ground_plane(
     ok &= (normals @ up > cos_tilt) & (d > 0)  # plausible tilt, camera above the plane
     if not ok.any():
         raise ValueError("ransac_ground_plane: no plausible ground plane among the samples")
-    heights = sub @ normals[ok].T
-    heights += d[ok]  # in place: one (n_sample, iterations) buffer for the whole test
-    np.abs(heights, out=heights)
-    counts = (heights < threshold).sum(0)
-    best = np.flatnonzero(ok)[int(np.argmax(counts))]
-    inl = sub[np.abs(sub @ normals[best] + d[best]) < threshold]
+    # one product scores every candidate: [n, d] . [p, 1] is the height of p above the
+    # plane (n, d), and with candidates as rows the inliers are counted along rows
+    cand = np.flatnonzero(ok)
+    ext = np.empty((len(sub), 4))
+    ext[:, :3], ext[:, 3] = sub, 1.0
+    heights = np.column_stack([normals[cand], d[cand]]) @ ext.T
+    inlier = np.abs(heights, out=heights) < threshold
+    # the comparison's bytes summed as 16-bit counts: cheaper than counting booleans into
+    # int64, and the same integers while they fit
+    wide = len(sub) > np.iinfo(np.uint16).max
+    counts = inlier.view(np.uint8).sum(1, dtype=np.int64 if wide else np.uint16)
+    inl = sub[inlier[int(np.argmax(counts))]]
     centroid = inl.mean(0)
     n = np.linalg.svd(inl - centroid, full_matrices=False)[2][-1]
     n = n if n @ up > 0 else -n
@@ -202,89 +215,104 @@ class RegionProposer:
         # ``labels >= OBJECT`` without building it (it is built only when asked for)
         above = heights >= self.ground_tol
         above &= valid
-        clusters, points, ids = self._clusters(u, v, depth, heights, above, n)
-        props = self._boxes(clusters, depth, heights, points, ids)
+        points, ids = self._clusters(u, v, depth, heights, above, n)
+        props = self._boxes(depth, heights, points, ids)
         if not return_labels:
             return props
         labels = label_points(
             heights, valid, ground_tol=self.ground_tol, fixed_height=self.fixed_height
         )
+        clusters = np.zeros(depth.shape, np.int32)
+        clusters.ravel()[points] = ids
         return props, labels, clusters
 
     def _clusters(self, u, v, depth, heights, above: np.ndarray, n: np.ndarray):
-        """Cluster id per pixel (0 = none) from the ground histogram of object points;
-        ``above`` (H, W): the points above the ground band. Returns the (H, W) ids and,
-        for the clustered points alone, their flat indices and ids."""
+        """The clustered object points from the ground histogram of object points;
+        ``above`` (H, W): the points above the ground band. Returns their flat pixel
+        indices (ascending, so in row-major order) and cluster ids (>= 1)."""
         # two in-plane axes: the camera's viewing direction and the right, both flattened
         e1 = np.array([0.0, 0.0, 1.0]) - n[2] * n
         e1 /= np.linalg.norm(e1)
-        e2 = np.cross(n, e1)
+        e2 = _cross3(n, e1)
         r = self.max_range
         n1, n2 = int(np.ceil(r / self.cell)), int(np.ceil(2 * r / self.cell))
+        m1, m2 = n1 + 1, n2 + 1  # the grid with one more row and column: the points off it
 
         # ground-plane cell of every object or structure point, in one pass over them; the
         # ray dot products are gathered per column and repeated per row (the same sums as
         # _ray_dot): the points come in row-major order, so a row's term is the same for
-        # its run of points and no row index has to be divided out of the flat one
+        # its run of points, whose bounds a binary search of the row starts finds
         sel = np.flatnonzero(above)
-        per_image_row = np.count_nonzero(above, axis=1)
-        width = depth.shape[1]
-        cols = sel - np.repeat(np.arange(len(per_image_row)) * width, per_image_row)
-        d = depth.ravel()[sel].astype(float)
-        per_col = np.stack([u * e1[0], u * e2[0]])
-        per_row = np.stack([v * e1[1] + e1[2], v * e2[1] + e2[2]])
-        a = np.take(per_col, cols, axis=1)
-        a += np.repeat(per_row, per_image_row, axis=1)
-        a *= d
-        i = np.floor(a[0] / self.cell).astype(np.int64)
-        j = np.floor((a[1] + r) / self.cell).astype(np.int64)
-        inside = (i >= 0) & (i < n1) & (j >= 0) & (j < n2)
-        cell = np.where(inside, i * n2 + j, -1)
-        is_obj = ~(heights.ravel()[sel] > self.fixed_height)  # not STRUCTURE
-        obj_cells, s_cells = cell[is_obj], cell[~is_obj]
-        hist = np.bincount(obj_cells[obj_cells >= 0], minlength=n1 * n2)
-        struct = np.zeros(n1 * n2, bool)
-        struct[s_cells[s_cells >= 0]] = True
+        h_img, width = depth.shape
+        per_image_row = np.diff(np.searchsorted(sel, np.arange(h_img + 1) * width))
+        cols = sel - np.repeat(np.arange(h_img) * width, per_image_row)
+        a = np.take(np.multiply.outer([e1[0], e2[0]], u), cols, axis=1)
+        a += np.repeat(np.multiply.outer([e1[1], e2[1]], v) + [[e1[2]], [e2[2]]],
+                       per_image_row, axis=1)  # fmt: skip
+        a *= depth.ravel()[sel]
+        a[1] += r
+        a /= self.cell
+        # the indices are within a few grid sizes (depths are under max_range): 32 bits hold them
+        ij = np.floor(a, out=a).astype(np.int32)
+        # an index off the grid goes to its extra row or column: read as unsigned, a
+        # negative one is past the grid's end too
+        np.minimum(ij.view(np.uint32), np.array([[n1], [n2]], np.uint32), out=ij.view(np.uint32))
+        cell = ij[0] * m2 + ij[1]
+        # the structure points (labelled STRUCTURE) are counted in a second grid behind
+        # the first, so that one histogram holds both
+        np.add(cell, m1 * m2, out=cell, where=heights.ravel()[sel] > self.fixed_height)
+        hist = np.bincount(cell, minlength=2 * m1 * m2).reshape(2, m1, m2)[:, :n1, :n2]
         fixed = np.zeros((n1 + 2, n2 + 2), bool)
-        fixed[1:-1, 1:-1] = struct.reshape(n1, n2)
+        fixed[1:-1, 1:-1] = hist[1] > 0
         # one cell of margin: a wall's lower points can fall into the cell beside its top
         # points (perspective, depth noise), and must not survive as an "object"; a 3x3
         # binary dilation, written as the OR of the nine shifted grids
-        fixed = _dilate3(fixed).ravel()
-        occupied = (hist >= self.min_cell_points) & ~fixed
-        comp, _ = ndimage.label(occupied.reshape(n1, n2), structure=np.ones((3, 3)))
-        comp = comp.ravel()
-        out = np.zeros(depth.shape, np.int32)
-        ids = np.where(obj_cells >= 0, comp[np.maximum(obj_cells, 0)], 0).astype(np.int32)
-        points = sel[is_obj]
-        out.ravel()[points] = ids
+        occupied = (hist[0] >= self.min_cell_points) & ~_dilate3(fixed)
+        comp, _ = ndimage.label(occupied, structure=np.ones((3, 3)))
+        # a point's cluster by its cell; off the grid and in the structure grid: none (0)
+        cell_id = np.zeros((2, m1, m2), np.int32)
+        cell_id[0, :n1, :n2] = comp
+        ids = cell_id.ravel()[cell]
         keep = ids > 0
-        return out, points[keep], ids[keep]
+        return sel[keep], ids[keep]
 
-    def _boxes(self, clusters, depth, heights, points: np.ndarray, ids: np.ndarray):
-        """Proposals of the clusters with enough points reaching high enough. The boxes,
-        point counts and tops come from the clustered points' flat indices ``points`` and
-        ids ``ids`` (a few reductions over the points, cheaper than
-        ``ndimage.find_objects``' scan of the whole id image); only survivors get a mask."""
-        k_max = int(ids.max()) if len(ids) else 0
-        width = clusters.shape[1]
-        rows = points // width
-        cols = points - rows * width
-        big = np.iinfo(np.int64).max
-        y0, x0 = np.full(k_max + 1, big), np.full(k_max + 1, big)
-        y1, x1 = np.full(k_max + 1, -1), np.full(k_max + 1, -1)
-        top = np.full(k_max + 1, -np.inf)
-        for ufunc, acc, values in ((np.minimum, y0, rows), (np.minimum, x0, cols),
-                                   (np.maximum, y1, rows), (np.maximum, x1, cols),
-                                   (np.maximum, top, heights.ravel()[points])):  # fmt: skip
-            ufunc.at(acc, ids, values)
-        count = np.bincount(ids, minlength=k_max + 1)
+    def _boxes(self, depth, heights, points: np.ndarray, ids: np.ndarray):
+        """Proposals of the clusters with enough points reaching high enough, from the
+        clustered points' flat indices ``points`` (ascending) and ids ``ids``.
+
+        A stable sort by id puts each cluster's points together, still in row-major
+        order, so its first and last point give the box's rows, segment reductions its
+        columns and top, and its points alone its mask and mean depth: no pass over the
+        id image (cheaper than ``ndimage.find_objects``' scan of it)."""
+        count = np.bincount(ids)
+        # ids are fewer than the grid's cells: as 16-bit keys numpy sorts them by radix
+        key = ids.astype(np.uint16) if len(count) <= 1 << 16 else ids
+        pts = points[np.argsort(key, kind="stable")]
+        end = np.cumsum(count)
+        start = end - count
+        width = depth.shape[1]
+        rows = pts // width
+        cols = pts - rows * width
+        top = np.full(len(count), -np.inf)
+        x0, x1 = np.zeros(len(count), np.int64), np.zeros(len(count), np.int64)
+        nonempty = np.flatnonzero(count)
+        if len(nonempty):
+            seg = start[nonempty]
+            top[nonempty] = np.maximum.reduceat(heights.ravel()[pts], seg)
+            x0[nonempty] = np.minimum.reduceat(cols, seg)
+            x1[nonempty] = np.maximum.reduceat(cols, seg) + 1
+        # each cluster's depths in row-major order, as depth[box][mask] would give them
+        depths = depth.ravel()[pts]
         props = []
         for k in np.flatnonzero((count >= max(self.min_points, 1)) & (top >= self.min_top)):
-            box = (int(x0[k]), int(y0[k]), int(x1[k]) + 1, int(y1[k]) + 1)
-            sl = np.s_[box[1] : box[3], box[0] : box[2]]
-            m = clusters[sl] == k
-            props.append(Proposal(box, m, int(count[k]), float(depth[sl][m].mean())))
+            seg = slice(start[k], end[k])
+            y0, y1 = int(rows[start[k]]), int(rows[end[k] - 1]) + 1
+            box = (int(x0[k]), y0, int(x1[k]), y1)
+            w = box[2] - box[0]
+            mask = np.zeros((y1 - y0) * w, bool)
+            mask[(rows[seg] - y0) * w + (cols[seg] - box[0])] = True
+            mask = mask.reshape(y1 - y0, w)
+            props.append(Proposal(box, mask, int(count[k]), float(depths[seg].mean())))
         return props
 
 
