@@ -184,6 +184,9 @@ def test_onnx_runner_matches_eager_on_a_dict_model():
     assert set(out) == {"a", "b"}
     for k in ref:
         torch.testing.assert_close(out[k], ref[k], rtol=1e-4, atol=1e-5)
+    # its workers sleep between runs rather than spin on the cores torch needs next
+    opts = run.session.get_session_options()
+    assert opts.get_session_config_entry("session.intra_op.allow_spinning") == "0"
 
 
 def test_metric_parity_uses_relative_and_unit_tolerances():

@@ -1,4 +1,5 @@
 import math
+import time
 
 import pytest
 import torch
@@ -135,3 +136,14 @@ def test_interleaved_latency_alternates_calls():
     assert all(v["median_ms"] >= 0 and v["iqr_ms"] >= 0 for v in out.values())
     with pytest.raises(ValueError, match="repeats"):
         pf.interleaved_latency({"a": lambda: None}, repeats=0)
+
+
+def test_interleaved_latency_settles_before_each_call_untimed():
+    stamps = []
+    out = pf.interleaved_latency(
+        {"a": lambda: stamps.append(time.perf_counter())}, warmup=0, repeats=4, settle_s=0.02
+    )
+    assert min(b - a for a, b in zip(stamps, stamps[1:])) >= 0.02  # spaced by the pause ...
+    assert out["a"]["median_ms"] < 5  # ... which the timings leave out
+    with pytest.raises(ValueError, match="settle_s"):
+        pf.interleaved_latency({"a": lambda: None}, settle_s=-1)

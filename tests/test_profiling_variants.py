@@ -31,6 +31,23 @@ def test_flatten_outputs_orders_dict_keys_and_casts():
         pv.flatten_outputs("nope")
 
 
+def test_eager_reference_has_contiguous_weights_whatever_the_model_was_trained_in():
+    # a net trained on the fast path keeps channels_last weights; eager fp32 is NCHW
+    def net():
+        return nn.Sequential(
+            nn.Conv2d(3, 4, 3), nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Linear(4, 2)
+        )
+
+    model = net().to(memory_format=torch.channels_last)
+    conv = model[0].weight
+    assert conv.is_contiguous(memory_format=torch.channels_last) and not conv.is_contiguous()
+    for name in ("eager_fp32", "bf16_autocast", "int8_dynamic_linear"):
+        assert pv.make_variant(name, model).model[0].weight.is_contiguous(), name
+    assert model[0].weight.is_contiguous(memory_format=torch.channels_last)  # kept
+    cl = pv.make_variant("channels_last", net()).model[0].weight
+    assert cl.is_contiguous(memory_format=torch.channels_last) and not cl.is_contiguous()
+
+
 def test_variants_copy_the_model_and_agree_with_eager():
     torch.manual_seed(0)
     model = TwoHead().train()

@@ -348,6 +348,10 @@ def onnx_runner(model: torch.nn.Module, example: torch.Tensor, threads: int | No
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = int(threads or torch.get_num_threads())
     opts.inter_op_num_threads = 1
+    # its workers sleep when a run ends instead of spinning: spinning bought nothing alone
+    # (DONet at batch 20, 2 threads: 34.9 Hz, 35.0 without) and halved the torch call
+    # that came next (21.6 -> 11.1 Hz)
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     session = ort.InferenceSession(buf.getvalue(), opts, providers=["CPUExecutionProvider"])
 

@@ -129,16 +129,22 @@ def interleaved_latency(
     repeats: int = 20,
     threads: int | None = None,
     device: str | torch.device = "cpu",
+    settle_s: float = 0.0,
 ) -> dict[str, dict]:
     """Time several callables in interleaved rounds (a, b, c, a, b, c, ...): per-name stats.
 
     A comparison (variant against reference, multi-task against single-task) measured one
     after the other on a shared machine picks up the load's drift as a bias: whichever
     ran during the busy minute looks slow. Interleaving gives every candidate the same
-    share of each minute. Returns ``{name: measure_latency-style dict}``.
+    share of each minute. ``settle_s`` (s) of untimed sleep before each call lets the
+    worker threads of the previous call stop spinning: callables on different thread
+    pools (torch's OpenMP, ONNX Runtime's) otherwise share the cores for the first
+    milliseconds of each call. Returns ``{name: measure_latency-style dict}``.
     """
-    if repeats < 1 or warmup < 0:
-        raise ValueError(f"need repeats >= 1 and warmup >= 0, got {repeats=}, {warmup=}")
+    if repeats < 1 or warmup < 0 or settle_s < 0:
+        raise ValueError(
+            f"need repeats >= 1, warmup >= 0, settle_s >= 0, got {repeats=}, {warmup=}, {settle_s=}"
+        )
     sync = _default_sync(device)
     times = {k: np.empty(repeats) for k in fns}
     with _num_threads(threads) as n_threads, torch.inference_mode():
@@ -149,6 +155,8 @@ def interleaved_latency(
             for k, fn in fns.items():
                 if sync is not None:
                     sync()
+                if settle_s:
+                    time.sleep(settle_s)
                 t0 = time.perf_counter()
                 fn()
                 if sync is not None:

@@ -9,7 +9,10 @@ on this machine is reported with its reason (``{"failed": ...}``), never dropped
 
 Variants (names are the keys of ``VARIANTS``):
 
-- ``eager_fp32``: the reference, the model as it is, in eval mode.
+- ``eager_fp32``: the reference, the model in eval mode with its weights in the default
+  (contiguous) layout, whatever layout it was trained in: a net trained on the fast path
+  keeps channels_last weights, and oneDNN runs those faster even on NCHW inputs, so an
+  "eager" copy of it would already hold part of the channels_last gain.
 - ``channels_last``: NHWC memory layout for weights and 4-D inputs (oneDNN prefers it).
 - ``torch_compile``: ``torch.compile`` (inductor); compiling needs a C++ compiler and
   takes tens of seconds, reported as ``compile_s``.
@@ -132,9 +135,13 @@ def _runner(m: nn.Module, prepare: Callable) -> Callable:
     return run
 
 
+def _plain(model, device) -> nn.Module:
+    """An eval-mode copy of ``model`` on ``device`` with contiguous (NCHW) weights."""
+    return copy.deepcopy(model).to(device).eval().to(memory_format=torch.contiguous_format)
+
+
 def _eager(model, device):
-    m = copy.deepcopy(model).to(device).eval()
-    return _runner(m, lambda x: _to(x, device=device))
+    return _runner(_plain(model, device), lambda x: _to(x, device=device))
 
 
 def _variant_channels_last(model, device):
@@ -143,12 +150,12 @@ def _variant_channels_last(model, device):
 
 
 def _variant_compile(model, device):
-    m = torch.compile(copy.deepcopy(model).to(device).eval(), dynamic=False)
+    m = torch.compile(_plain(model, device), dynamic=False)
     return _runner(m, lambda x: _to(x, device=device))
 
 
 def _variant_bf16(model, device):
-    m = copy.deepcopy(model).to(device).eval()
+    m = _plain(model, device)
     dev_type = torch.device(device).type
 
     def run(x):
@@ -168,7 +175,7 @@ def _variant_int8(model, device):
 
     with warnings.catch_warnings():  # torch.ao.quantization is deprecated in favour of torchao
         warnings.simplefilter("ignore")
-        m = quantize_dynamic(copy.deepcopy(model).cpu().eval(), {nn.Linear}, dtype=torch.qint8)
+        m = quantize_dynamic(_plain(model, "cpu"), {nn.Linear}, dtype=torch.qint8)
     return _runner(m, lambda x: _to(x, device="cpu"))
 
 
@@ -176,7 +183,7 @@ def _variant_fp16_cuda(model, device):
     ok, why = cuda_status()
     if not ok:
         raise VariantUnavailable(f"fp16 needs CUDA: {why}")
-    m = copy.deepcopy(model).cuda().half().eval()
+    m = _plain(model, "cuda").half()
     return _runner(m, lambda x: _to(x, device="cuda", dtype=torch.float16))
 
 
@@ -215,6 +222,8 @@ VARIANTS: dict[str, Callable] = {
 }
 # variants that need an example input to be built (an exporter traces it)
 _NEEDS_EXAMPLE = {"onnxruntime"}
+# untimed pause (s) before each call when ONNX Runtime shares the cores with torch
+ONNX_SETTLE_S = 0.02
 
 
 def make_variant(name: str, model: nn.Module, device: str = "cpu", example=None) -> Callable:
@@ -255,7 +264,8 @@ def compare_variants(
     Every runner is prepared first (a ``torch.compile`` variant compiles on its first
     call, reported as ``prepare_s``); then the CPU variants are timed in interleaved rounds
     (:func:`perceptlab.profiling.timing.interleaved_latency`), so a change of the machine's load
-    does not favour whichever ran last; a CUDA variant is timed on its own.
+    does not favour whichever ran last, spaced by :data:`ONNX_SETTLE_S` when ONNX Runtime
+    shares more than one core with torch; a CUDA variant is timed on its own.
     ``evaluate(runner) -> {metric: value}`` scores a runner on the task's test split (the
     notebook supplies it); the change is ``variant - eager``. ``skip`` maps a variant to
     the reason it is not run (e.g. compile time on profile tiny); it is reported as such.
@@ -288,7 +298,15 @@ def compare_variants(
                 raise
             results[name] = {"failed": _reason(exc)}
     cpu = {k: (lambda r=r: r(example)) for k, (r, _, _) in ready.items() if not k.endswith("cuda")}
-    lat = interleaved_latency(cpu, warmup=warmup, repeats=repeats, threads=threads, device=device)
+    # ONNX Runtime has its own thread pool: with more than one thread, torch's OpenMP
+    # workers still spin for milliseconds after a torch variant and take the cores from
+    # it (DONet at batch 20 on 2 threads, interleaved with eager: 27.7 Hz, 34.2 Hz with
+    # 20 ms between calls, 35.0 Hz alone), so the calls are spaced when it is timed
+    n_threads = threads or torch.get_num_threads()
+    settle = ONNX_SETTLE_S if "onnxruntime" in cpu and n_threads > 1 else 0.0
+    lat = interleaved_latency(
+        cpu, warmup=warmup, repeats=repeats, threads=threads, device=device, settle_s=settle
+    )
     for k, (r, _, _) in ready.items():
         if k.endswith("cuda"):
             lat[k] = measure_latency(
