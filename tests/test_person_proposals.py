@@ -36,23 +36,28 @@ def test_ransac_recovers_a_plane_among_outliers():
         ransac_ground_plane(np.c_[np.zeros(50), rng.normal(size=50), rng.normal(size=50)], rng)
 
 
-def _reference_ransac(points, rng, iterations=80, threshold=0.04, n_sample=4000):
-    """RANSAC written candidate by candidate, with the proposer's random draws."""
+def _reference_ransac(points, rng, iterations=80, threshold=0.04, n_sample=4000, preview=500):
+    """RANSAC written candidate by candidate, with the proposer's random draws: every
+    candidate scored on the first ``preview`` points, the 8 best on all of them."""
     sub = points[rng.choice(len(points), min(n_sample, len(points)), replace=False)]
     tri = sub[rng.integers(0, len(sub), (iterations, 3))]
-    up, best, best_count = np.array([0.0, -1.0, 0.0]), None, -1
+    up, planes = np.array([0.0, -1.0, 0.0]), []
     for a, b, c in tri:
         n = np.cross(b - a, c - a)
         if np.linalg.norm(n) <= 1e-9:
             continue
         n = n / np.linalg.norm(n) * (1 if n @ up >= 0 else -1)
         d = -n @ a
-        if n @ up <= np.cos(np.deg2rad(30.0)) or d <= 0:
-            continue
-        count = int((np.abs(sub @ n + d) < threshold).sum())
-        if count > best_count:
-            best, best_count = (n, d), count
-    inl = sub[np.abs(sub @ best[0] + best[1]) < threshold]
+        if n @ up > np.cos(np.deg2rad(30.0)) and d > 0:
+            planes.append((n, d))
+
+    def inliers(plane, pts):
+        return np.abs(pts @ plane[0] + plane[1]) < threshold
+
+    first = [int(inliers(pl, sub[:preview]).sum()) for pl in planes]
+    finalists = sorted(range(len(planes)), key=lambda i: -first[i])[:8]  # stable
+    best = max(finalists, key=lambda i: (int(inliers(planes[i], sub).sum()), -finalists.index(i)))
+    inl = sub[inliers(planes[best], sub)]
     n = np.linalg.svd(inl - inl.mean(0))[2][-1]
     n = n if n @ up > 0 else -n
     return n, -n @ inl.mean(0)
@@ -169,27 +174,86 @@ def _reference_clusters(rp, depth, plane):
 
 
 def test_vectorised_proposer_matches_the_point_cloud_route():
-    from scipy import ndimage
-
-    from perceptlab.person.proposals import _dilate3
-
     frame, T = _scene()
     rp = RegionProposer(KINECT2)
     for plane in (plane_from_pose(T), None):  # given, and estimated by RANSAC
         props, labels, clusters = rp.propose(frame.depth, plane, return_labels=True)
-        if plane is None:
-            rng = np.random.default_rng(rp.seed)
-            pts = rp.camera.rays * frame.depth.astype(np.float32)[..., None]
-            valid = (frame.depth > 0) & (frame.depth < rp.max_range)
-            plane = ransac_ground_plane(pts[valid], rng)
+        plane = plane if plane is not None else rp.ground_plane(frame.depth)
         ref_labels, ref_clusters = _reference_clusters(rp, frame.depth.astype(np.float32), plane)
         assert np.array_equal(labels, ref_labels)
         assert np.array_equal(clusters, ref_clusters) and clusters.max() >= 2
-    # the dilation is scipy's 3x3 binary dilation with a False border
-    grid = np.random.default_rng(0).random((7, 9)) > 0.8
-    padded = np.zeros((9, 11), bool)
-    padded[1:-1, 1:-1] = grid
-    assert np.array_equal(_dilate3(padded), ndimage.binary_dilation(grid, np.ones((3, 3), bool)))
+
+
+def test_grid_clusters_are_scipys_dilation_and_labelling():
+    from scipy import ndimage
+
+    from perceptlab.person.proposals import _grid_clusters
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        shape = tuple(rng.integers(1, 130, 2))
+        counts = rng.poisson(rng.uniform(0.5, 6), shape)
+        structure = rng.poisson(rng.uniform(0.01, 0.3), shape)
+        fixed = ndimage.binary_dilation(structure > 0, np.ones((3, 3), bool))
+        ref, _ = ndimage.label((counts >= 3) & ~fixed, structure=np.ones((3, 3)))
+        got = _grid_clusters(counts, structure, 3)
+        assert got.dtype == np.int32 and np.array_equal(got, ref)  # same cells, same numbers
+
+
+def test_ransac_on_a_depth_image_finds_the_floor():
+    frame, T = _scene()
+    n_true, d_true = plane_from_pose(T)
+    for seed in range(3):
+        n, d = RegionProposer(KINECT2, seed=seed).ground_plane(frame.depth)
+        assert np.degrees(np.arccos(min(1.0, n @ n_true))) < 0.5 and abs(d - d_true) < 0.02
+
+
+def test_image_points_are_drawn_uniformly_among_the_valid_pixels():
+    from perceptlab.person.proposals import _ImagePoints
+
+    h, w = 40, 50
+    depth = np.zeros((h, w), np.float32)
+    depth[:, :10] = 2.0  # a third of the valid pixels on the left...
+    depth[:, 30:] = 3.0  # ...two thirds on the right (twice as wide)
+    u, v = np.linspace(-1, 1, w), np.linspace(-0.8, 0.8, h)
+    pts = _ImagePoints(u, v, depth, depth > 0)
+    xyz = pts.sample(np.random.default_rng(0), 1000)
+    assert xyz.shape == (3, 1000) and len(pts) == 30 * h
+    left = xyz[2] == 2.0
+    assert np.all(left | (xyz[2] == 3.0))  # only valid pixels, their own depth
+    assert abs(left.mean() - 1 / 3) < 0.05  # 10 of 30 valid columns (3.4 sigma)
+    # each point is its pixel's ray times its depth
+    cols = np.rint((xyz[0] / xyz[2] + 1) * (w - 1) / 2).astype(int)
+    assert np.all((cols < 10) == left) and np.allclose(xyz[0], u[cols] * xyz[2])
+    # at most k valid pixels: all of them, once each
+    few = _ImagePoints(u, v, depth[:2, :3], depth[:2, :3] > 0).sample(np.random.default_rng(0), 10)
+    assert few.shape == (3, 6) and np.all(few[2] == 2.0)
+
+
+def test_proposals_do_not_depend_on_the_frames_before():
+    frame, T = _scene()
+    other = np.where(frame.depth > 5.0, 0, frame.depth).astype(np.float32)  # fewer points
+    rp = RegionProposer(KINECT2)
+
+    def run(depth):
+        props, labels, clusters = rp.propose(depth, return_labels=True)
+        return (
+            [(p.box, p.mask.tobytes(), p.n_points, p.mean_depth) for p in props],
+            labels,
+            clusters,
+        )
+
+    first = run(frame.depth)
+    run(other)
+    held = rp._scratch.nbytes
+    again = run(frame.depth)
+    assert first[0] == again[0] and all(np.array_equal(a, b) for a, b in zip(first[1:], again[1:]))
+    assert held > 0 and rp._scratch.nbytes == held  # the stack was reused, not regrown
+    # what a call returns is its own memory, not the stack's
+    props, labels, clusters = rp.propose(frame.depth, return_labels=True)
+    stack = rp._scratch._memory
+    assert not any(np.shares_memory(a, stack) for a in [labels, clusters] + [p.mask for p in props])
+    assert RegionProposer(KINECT2, seed=0).propose(frame.depth)[0].box == props[0].box
 
 
 def test_points_past_the_histogram_grid_join_no_cluster():

@@ -113,14 +113,19 @@ def test_peak_gflops_table_keys_follow_threads():
     assert torch.get_num_threads() == before
 
 
-def test_limit_threads_sets_torch_and_blas_and_restores():
+def test_limit_threads_sets_torch_blas_and_opencv_and_restores():
+    import cv2
     from threadpoolctl import threadpool_info
 
-    before = torch.get_num_threads()
-    with pf.limit_threads(1) as n:
-        assert n == 1 and torch.get_num_threads() == 1
-        assert all(p["num_threads"] == 1 for p in threadpool_info())
-    assert torch.get_num_threads() == before
+    before, cv_before = torch.get_num_threads(), cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        with pf.limit_threads(1) as n:
+            assert n == 1 and torch.get_num_threads() == 1 and cv2.getNumThreads() == 1
+            assert all(p["num_threads"] == 1 for p in threadpool_info())
+        assert torch.get_num_threads() == before and cv2.getNumThreads() == 2
+    finally:
+        cv2.setNumThreads(cv_before)
 
 
 def test_interleaved_latency_alternates_calls():

@@ -80,18 +80,17 @@ def training_throughput(quick: bool = False) -> list[dict]:
 def run(quick: bool = False) -> dict:
     """``make bench`` rows of notebook 04: region proposals per Kinect2 frame and training
     samples/s."""
-    from threadpoolctl import threadpool_limits
-
-    from perceptlab.person.proposals import RegionProposer
+    from perceptlab.person.proposals import RegionProposer, plane_from_pose
     from perceptlab.person.scenes import KINECT2
     from perceptlab.person.twin import full_frame, person_identities
+    from perceptlab.profiling.timing import limit_threads
 
     rng = np.random.default_rng(0)
     shapes = person_identities(4, rng)
     frames = [full_frame(shapes, rng) for _ in range(2 if quick else 6)]
     proposer = RegionProposer(KINECT2)
     times, n_props = [], []
-    with threadpool_limits(limits=1):
+    with limit_threads(1):  # one core, as the paper's figure (BLAS, OpenMP and OpenCV)
         for _ in range(2 if quick else 5):
             for fr in frames:
                 t0 = time.perf_counter()
@@ -100,8 +99,6 @@ def run(quick: bool = False) -> dict:
                 n_props.append(len(props))
         known = []
         for fr in frames:
-            from perceptlab.person.proposals import plane_from_pose
-
             t0 = time.perf_counter()
             proposer.propose(fr.depth, plane_from_pose(fr.T_cw))
             known.append(time.perf_counter() - t0)

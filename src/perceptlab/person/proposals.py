@@ -16,12 +16,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
+from perceptlab.scratch import Scratch
 from perceptlab.sim import PinholeCamera
 
 GROUND, OBJECT, STRUCTURE = 1, 2, 3  # point labels (0: no return)
+_SQUARE3 = np.ones((3, 3), np.uint8)
 
 
 @dataclass
@@ -46,103 +48,152 @@ def plane_from_pose(T_cw: np.ndarray) -> tuple[np.ndarray, float]:
     return n, float(-n @ T_cw[:3, 3])
 
 
-class _ValidPoints:
-    """The camera-frame points of the valid pixels of a depth image, built on demand.
+class _ImagePoints:
+    """The camera-frame points of the valid pixels of a depth image, as RANSAC samples them.
 
     A pinhole camera's ray through pixel (row, col) is ``(u[col], v[row], 1)``, so a point
     is ``depth * (u, v, 1)``; RANSAC only looks at a few thousand of them, so only those
-    are built. ``len`` and fancy indexing behave like the (N, 3) array ``pts[valid]``,
-    with the same float64 values.
+    are built, and no list of the valid pixels either.
     """
 
     def __init__(self, u: np.ndarray, v: np.ndarray, depth: np.ndarray, valid: np.ndarray):
-        self.u, self.v, self.width = u, v, depth.shape[1]
-        self.flat = np.flatnonzero(valid)
-        self.depth = depth.ravel()
+        self.u, self.v, self.depth, self.valid = u, v, depth, valid.ravel()
+        self.count = int(np.count_nonzero(valid))
 
     def __len__(self) -> int:
-        return len(self.flat)
+        return self.count
 
-    def __getitem__(self, idx) -> np.ndarray:
-        k = self.flat[idx]
-        d = self.depth[k].astype(float)
-        rows, cols = np.divmod(k, self.width)
-        return np.stack([self.u[cols] * d, self.v[rows] * d, d], axis=-1)
+    def sample(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        """(3, k) float64 points, as columns, drawn uniformly with replacement among the
+        valid pixels (all of them, in row-major order, when there are at most ``k``):
+        pixels are drawn uniformly over the image and the invalid ones dropped. Without
+        replacement would need the list of every valid pixel; with it, 4,000 draws among
+        1.5e5 valid pixels repeat about 50."""
+        if self.count <= k:
+            idx = np.flatnonzero(self.valid)
+        else:
+            parts, need, size = [], k, self.valid.size
+            while need:  # a tenth more draws than expected: one round almost always
+                draw = rng.integers(0, size, int(1.1 * need * size / self.count) + 32)
+                parts.append(draw[self.valid[draw]][:need])
+                need -= len(parts[-1])
+            idx = np.concatenate(parts)
+        rows, cols = np.divmod(idx, self.depth.shape[1])
+        xyz = np.empty((3, len(idx)))
+        xyz[2] = self.depth.ravel()[idx]
+        np.multiply(self.u[cols], xyz[2], out=xyz[0])
+        np.multiply(self.v[rows], xyz[2], out=xyz[1])
+        return xyz
 
 
-def _ray_dot(u: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+def _ray_dot(u: np.ndarray, v: np.ndarray, a: np.ndarray, out=None) -> np.ndarray:
     """(H, W) dot products of every pixel's ray ``(u, v, 1)`` with the 3-vector ``a``."""
-    return (u * a[0])[None, :] + (v * a[1] + a[2])[:, None]
+    return np.add((u * a[0])[None, :], (v * a[1] + a[2])[:, None], out=out)
 
 
 def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.cross`` of two 3-vectors, term for term the same, without its array set-up."""
+    """``np.cross`` of 3-vectors along the first axis ((3,) or (3, n)), term for term the
+    same, without its array set-up."""
     return np.array(
         [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
     )
 
 
-def _dilate3(padded: np.ndarray) -> np.ndarray:
-    """3x3 binary dilation of ``padded[1:-1, 1:-1]`` (its one-cell frame must be False)."""
-    h, w = padded.shape[0] - 2, padded.shape[1] - 2
-    out = np.zeros((h, w), bool)
-    for dy in range(3):
-        for dx in range(3):
-            out |= padded[dy : dy + h, dx : dx + w]
-    return out
+def _grid_clusters(counts: np.ndarray, structure: np.ndarray, min_cell_points: int):
+    """Clusters of the ground histogram, (n1, n2) int32 ids from 1 (0: none): the
+    8-connected cells with at least ``min_cell_points`` object points that are not
+    within one cell of a structure cell (``counts``, ``structure``: (n1, n2) counts).
+
+    One cell of margin, because a wall's lower points can fall into the cell beside its
+    top points (perspective, depth noise), and must not survive as an "object": a 3x3
+    binary dilation with nothing beyond the grid. OpenCV's dilation and its Wu labelling
+    give the same grids as ``scipy.ndimage``'s (Wu numbers the clusters in raster order
+    of their first cell, as ``ndimage.label`` does), in a fifth of the time."""
+    fixed = cv2.dilate((structure > 0).view(np.uint8), _SQUARE3).view(bool)
+    occupied = (counts >= min_cell_points) & ~fixed
+    return cv2.connectedComponentsWithAlgorithm(occupied.view(np.uint8), 8, cv2.CV_32S, cv2.CCL_WU)[
+        1
+    ]
+
+
+def _inlier_counts(planes, ext, threshold: float, scratch: Scratch) -> np.ndarray:
+    """Points within ``threshold`` of each plane: ``planes`` (c, 4) rows [n, d], ``ext``
+    (4, m) columns [p, 1], so one product holds every point's height over every plane."""
+    with scratch.frame():
+        heights = np.matmul(planes, ext, out=scratch.empty((len(planes), ext.shape[1])))
+        inlier = np.less(np.abs(heights, out=heights), threshold,
+                         out=scratch.empty(heights.shape, bool))  # fmt: skip
+        # the comparison's bytes summed as 16-bit counts along the rows: cheaper than
+        # counting booleans into int64, and the same integers while they fit
+        wide = ext.shape[1] > np.iinfo(np.uint16).max
+        return inlier.view(np.uint8).sum(1, dtype=np.int64 if wide else np.uint16)
 
 
 def ransac_ground_plane(
-    points: np.ndarray,
+    points,
     rng: np.random.Generator,
     *,
     iterations: int = 80,
     threshold: float = 0.04,
     n_sample: int = 4000,
+    n_preview: int = 500,
+    n_finalists: int = 8,
     up_hint=(0.0, -1.0, 0.0),
     max_tilt_deg: float = 30.0,
+    scratch: Scratch | None = None,
 ):
     """Fit the ground plane to camera-frame ``points`` (N, 3) by RANSAC; returns (n, d).
 
-    ``points`` is an array, or anything with ``len`` and index-array lookup giving rows.
+    ``points`` is an array (``n_sample`` of its rows are drawn without replacement), or
+    anything with ``len`` and ``sample(rng, k) -> (3, k)`` (a depth image's points).
 
     Candidate planes through three random points are kept only if their normal is
     within ``max_tilt_deg`` of ``up_hint`` (the camera's up, -y in OpenCV axes, for a
-    robot camera looking roughly level) and the camera is above them. The plane with
-    most inliers (|height| < ``threshold``) among ``n_sample`` random points is refined
-    by least squares on its inliers. ValueError if no plausible plane is found.
+    robot camera looking roughly level) and the camera is above them. They are scored
+    preemptively (Nister 2003): all of them by their inliers (|height| < ``threshold``)
+    among the first ``n_preview`` sampled points, the ``n_finalists`` best among all
+    ``n_sample``. The winner is refined by least squares on its inliers. ``scratch`` (a
+    caller's stack, reused from call to call) holds the scores when given. ValueError if
+    no plausible plane is found.
     """
     n_pts = len(points)
     if n_pts < 3:
         raise ValueError(f"ransac_ground_plane: need at least 3 points, got {n_pts}")
-    # only the sampled points are converted (a frame has ~2e5 points, RANSAC needs 4e3)
-    sub = np.asarray(points[rng.choice(n_pts, min(n_sample, n_pts), replace=False)], float)
+    if hasattr(points, "sample"):
+        xyz = points.sample(rng, n_sample)
+    else:
+        xyz = np.asarray(points[rng.choice(n_pts, min(n_sample, n_pts), replace=False)], float).T
     up = np.asarray(up_hint, float) / np.linalg.norm(up_hint)
     cos_tilt = np.cos(np.deg2rad(max_tilt_deg))
-    tri = sub[rng.integers(0, len(sub), (iterations, 3))]
-    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    norm = np.linalg.norm(normals, axis=1)
-    ok = norm > 1e-9
-    normals[ok] /= norm[ok, None]
-    normals *= np.sign(normals @ up)[:, None] + (normals @ up == 0)[:, None]
-    d = -np.einsum("ij,ij->i", normals, tri[:, 0])
-    ok &= (normals @ up > cos_tilt) & (d > 0)  # plausible tilt, camera above the plane
-    if not ok.any():
-        raise ValueError("ransac_ground_plane: no plausible ground plane among the samples")
-    # one product scores every candidate: [n, d] . [p, 1] is the height of p above the
-    # plane (n, d), and with candidates as rows the inliers are counted along rows
-    cand = np.flatnonzero(ok)
-    ext = np.empty((len(sub), 4))
-    ext[:, :3], ext[:, 3] = sub, 1.0
-    heights = np.column_stack([normals[cand], d[cand]]) @ ext.T
-    inlier = np.abs(heights, out=heights) < threshold
-    # the comparison's bytes summed as 16-bit counts: cheaper than counting booleans into
-    # int64, and the same integers while they fit
-    wide = len(sub) > np.iinfo(np.uint16).max
-    counts = inlier.view(np.uint8).sum(1, dtype=np.int64 if wide else np.uint16)
-    inl = sub[inlier[int(np.argmax(counts))]]
-    centroid = inl.mean(0)
-    n = np.linalg.svd(inl - centroid, full_matrices=False)[2][-1]
+    scratch = scratch if scratch is not None else Scratch()
+    with scratch.frame():
+        # the points as columns [p, 1]: [n, d] . [p, 1] is the height of p over (n, d)
+        ext = scratch.empty((4, xyz.shape[1]))
+        ext[:3], ext[3] = xyz, 1.0
+        p0, p1, p2 = (xyz[:, i] for i in rng.integers(0, xyz.shape[1], (iterations, 3)).T)
+        normals = _cross3(p1 - p0, p2 - p0)  # (3, iterations)
+        norm = np.sqrt(np.einsum("ij,ij->j", normals, normals))
+        ok = norm > 1e-9
+        normals[:, ok] /= norm[ok]
+        facing = up @ normals
+        normals *= np.sign(facing) + (facing == 0)
+        d = -np.einsum("ij,ij->j", normals, p0)
+        ok &= (up @ normals > cos_tilt) & (d > 0)  # plausible tilt, camera above the plane
+        if not ok.any():
+            raise ValueError("ransac_ground_plane: no plausible ground plane among the samples")
+        planes = np.vstack([normals[:, ok], d[ok]]).T  # (candidates, 4) rows [n, d]
+        # a floor that holds many of the points is among the best of any few hundred
+        preview = _inlier_counts(planes, ext[:, :n_preview], threshold, scratch)
+        finalists = np.argsort(-preview.astype(np.int64), kind="stable")[:n_finalists]
+        counts = _inlier_counts(planes[finalists], ext, threshold, scratch)
+        best = planes[finalists[int(np.argmax(counts))]]
+        # least squares: the normal is the direction of least spread of the inliers; their
+        # moments [p, 1] [p, 1]^T summed in one product give the centroid and the scatter
+        inliers = ext[:, np.abs(best @ ext) < threshold]
+        moments = inliers @ inliers.T
+    centroid = moments[:3, 3] / moments[3, 3]
+    scatter = moments[:3, :3] - np.multiply.outer(centroid, moments[:3, 3])
+    n = np.linalg.eigh(scatter)[1][:, 0]
     n = n if n @ up > 0 else -n
     return n, float(-n @ centroid)
 
@@ -178,58 +229,84 @@ class RegionProposer:
     fixed_height: float = 2.3
     max_range: float = 12.0
     seed: int = 0
-    # per-column and per-row ray coordinates (u, v) of the camera, computed once
+    # per-column and per-row ray coordinates (u, v) and the flat pixel indices of the
+    # camera, computed once; the arrays a frame's pipeline writes into, kept across frames
     _uv: tuple | None = field(default=None, init=False, repr=False, compare=False)
+    _scratch: Scratch = field(default_factory=Scratch, init=False, repr=False, compare=False)
 
-    def _pixel_rays(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(u (W,), v (H,))``: the ray through pixel (row, col) is (u[col], v[row], 1)."""
+    def _pixel_rays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(u (W,), v (H,), flat (H*W,) int32)``: the ray through pixel (row, col) is
+        (u[col], v[row], 1), and ``flat`` numbers the pixels in row-major order."""
         if self._uv is None:
             cam = self.camera
+            if cam.width * cam.height >= 1 << 31:
+                raise ValueError(f"camera of {cam.width}x{cam.height} pixels: too large")
             self._uv = (
                 (np.arange(cam.width) - cam.cx) / cam.fx,
                 (np.arange(cam.height) - cam.cy) / cam.fy,
+                np.arange(cam.width * cam.height, dtype=np.int32),
             )
         return self._uv
+
+    def _valid(self, depth) -> tuple[np.ndarray, np.ndarray]:
+        """``depth`` as float32 (H, W), checked against the camera, and its valid pixels
+        (an array of the open scratch frame)."""
+        depth = np.asarray(depth, np.float32)
+        cam = self.camera
+        if depth.shape != (cam.height, cam.width):
+            raise ValueError(f"depth shape {depth.shape} != camera {(cam.height, cam.width)}")
+        ws = self._scratch
+        valid = np.greater(depth, 0, out=ws.empty(depth.shape, bool))
+        with ws.frame():
+            valid &= np.less(depth, self.max_range, out=ws.empty(depth.shape, bool))
+        return depth, valid
+
+    def _ransac(self, depth, valid) -> tuple[np.ndarray, float]:
+        u, v, _ = self._pixel_rays()
+        rng = np.random.default_rng(self.seed)
+        return ransac_ground_plane(_ImagePoints(u, v, depth, valid), rng, scratch=self._scratch)
+
+    def ground_plane(self, depth: np.ndarray) -> tuple[np.ndarray, float]:
+        """The ground plane (n, d) that ``propose`` estimates by RANSAC for this frame."""
+        with self._scratch.frame():
+            return self._ransac(*self._valid(depth))
 
     def propose(self, depth: np.ndarray, plane=None, *, return_labels: bool = False):
         """Region proposals of one depth frame (H, W) in metres; see the module docstring.
 
         With ``return_labels`` also returns the per-pixel point labels and cluster ids.
         """
-        depth = np.asarray(depth, np.float32)
-        cam = self.camera
-        if depth.shape != (cam.height, cam.width):
-            raise ValueError(f"depth shape {depth.shape} != camera {(cam.height, cam.width)}")
-        valid = (depth > 0) & (depth < self.max_range)
-        # every per-pixel quantity is depth times a ray's dot product: no (H, W, 3) cloud
-        u, v = self._pixel_rays()
-        if plane is None:
-            rng = np.random.default_rng(self.seed)
-            plane = ransac_ground_plane(_ValidPoints(u, v, depth, valid), rng)
-        n, d = plane
-        n = np.asarray(n, float)
-        heights = _ray_dot(u, v, n)
-        heights *= depth  # in place: the same products as depth * ray_dot, one buffer
-        heights += d
-        # points above the ground band (object or fixed structure): the label image's
-        # ``labels >= OBJECT`` without building it (it is built only when asked for)
-        above = heights >= self.ground_tol
-        above &= valid
-        points, ids = self._clusters(u, v, depth, heights, above, n)
-        props = self._boxes(depth, heights, points, ids)
-        if not return_labels:
-            return props
-        labels = label_points(
-            heights, valid, ground_tol=self.ground_tol, fixed_height=self.fixed_height
-        )
+        # the frame's arrays live on the proposer's stack (what it returns is new)
+        with self._scratch.frame() as ws:
+            depth, valid = self._valid(depth)
+            if plane is None:
+                plane = self._ransac(depth, valid)
+            n, d = plane
+            n = np.asarray(n, float)
+            # every per-pixel quantity is depth times a ray's dot product: no (H, W, 3) cloud
+            u, v, _ = self._pixel_rays()
+            heights = _ray_dot(u, v, n, out=ws.empty(depth.shape))
+            heights *= depth  # in place: the same products as depth * ray_dot, one buffer
+            heights += d
+            # points above the ground band (object or fixed structure): the label image's
+            # ``labels >= OBJECT`` without building it (it is built only when asked for)
+            above = np.greater_equal(heights, self.ground_tol, out=ws.empty(depth.shape, bool))
+            above &= valid
+            points, ids = self._clusters(depth, heights, above, n)
+            props = self._boxes(depth, heights, points, ids)
+            if not return_labels:
+                return props
+            labels = label_points(
+                heights, valid, ground_tol=self.ground_tol, fixed_height=self.fixed_height
+            )
         clusters = np.zeros(depth.shape, np.int32)
         clusters.ravel()[points] = ids
         return props, labels, clusters
 
-    def _clusters(self, u, v, depth, heights, above: np.ndarray, n: np.ndarray):
+    def _clusters(self, depth, heights, above: np.ndarray, n: np.ndarray):
         """The clustered object points from the ground histogram of object points;
         ``above`` (H, W): the points above the ground band. Returns their flat pixel
-        indices (ascending, so in row-major order) and cluster ids (>= 1)."""
+        indices (ascending, so in row-major order) and cluster ids (>= 1), new arrays."""
         # two in-plane axes: the camera's viewing direction and the right, both flattened
         e1 = np.array([0.0, 0.0, 1.0]) - n[2] * n
         e1 /= np.linalg.norm(e1)
@@ -237,44 +314,55 @@ class RegionProposer:
         r = self.max_range
         n1, n2 = int(np.ceil(r / self.cell)), int(np.ceil(2 * r / self.cell))
         m1, m2 = n1 + 1, n2 + 1  # the grid with one more row and column: the points off it
-
-        # ground-plane cell of every object or structure point, in one pass over them; the
-        # ray dot products are gathered per column and repeated per row (the same sums as
-        # _ray_dot): the points come in row-major order, so a row's term is the same for
-        # its run of points, whose bounds a binary search of the row starts finds
-        sel = np.flatnonzero(above)
-        h_img, width = depth.shape
-        per_image_row = np.diff(np.searchsorted(sel, np.arange(h_img + 1) * width))
-        cols = sel - np.repeat(np.arange(h_img) * width, per_image_row)
-        a = np.take(np.multiply.outer([e1[0], e2[0]], u), cols, axis=1)
-        a += np.repeat(np.multiply.outer([e1[1], e2[1]], v) + [[e1[2]], [e2[2]]],
-                       per_image_row, axis=1)  # fmt: skip
-        a *= depth.ravel()[sel]
-        a[1] += r
-        a /= self.cell
-        # the indices are within a few grid sizes (depths are under max_range): 32 bits hold them
-        ij = np.floor(a, out=a).astype(np.int32)
-        # an index off the grid goes to its extra row or column: read as unsigned, a
-        # negative one is past the grid's end too
-        np.minimum(ij.view(np.uint32), np.array([[n1], [n2]], np.uint32), out=ij.view(np.uint32))
-        cell = ij[0] * m2 + ij[1]
-        # the structure points (labelled STRUCTURE) are counted in a second grid behind
-        # the first, so that one histogram holds both
-        np.add(cell, m1 * m2, out=cell, where=heights.ravel()[sel] > self.fixed_height)
-        hist = np.bincount(cell, minlength=2 * m1 * m2).reshape(2, m1, m2)[:, :n1, :n2]
-        fixed = np.zeros((n1 + 2, n2 + 2), bool)
-        fixed[1:-1, 1:-1] = hist[1] > 0
-        # one cell of margin: a wall's lower points can fall into the cell beside its top
-        # points (perspective, depth noise), and must not survive as an "object"; a 3x3
-        # binary dilation, written as the OR of the nine shifted grids
-        occupied = (hist[0] >= self.min_cell_points) & ~_dilate3(fixed)
-        comp, _ = ndimage.label(occupied, structure=np.ones((3, 3)))
-        # a point's cluster by its cell; off the grid and in the structure grid: none (0)
-        cell_id = np.zeros((2, m1, m2), np.int32)
-        cell_id[0, :n1, :n2] = comp
-        ids = cell_id.ravel()[cell]
-        keep = ids > 0
-        return sel[keep], ids[keep]
+        u, v, flat = self._pixel_rays()
+        with self._scratch.frame() as ws:
+            # the object and structure points' pixels, as intp: np.take converts other
+            # indices into a new array (and with mode "clip" it writes into ``out`` directly)
+            sel32 = flat[above.ravel()]
+            k, width = len(sel32), depth.shape[1]
+            sel = ws.empty(k, np.intp)
+            sel[:] = sel32
+            rows = np.floor_divide(sel, width, out=ws.empty(k, np.intp))
+            cols = np.multiply(rows, width, out=ws.empty(k, np.intp))
+            np.subtract(sel, cols, out=cols)
+            # ground-plane cell of every object or structure point: a ray's dot product
+            # with an axis is a column's term plus a row's (the same sums as _ray_dot)
+            ij = ws.empty((2, k), np.int32)
+            with ws.frame():
+                col_terms = np.multiply.outer([e1[0], e2[0]], u)
+                a = np.take(col_terms, cols, axis=1, mode="clip", out=ws.empty((2, k)))
+                row_terms = np.multiply.outer([e1[1], e2[1]], v) + [[e1[2]], [e2[2]]]
+                with ws.frame():
+                    a += np.take(row_terms, rows, axis=1, mode="clip", out=ws.empty((2, k)))
+                with ws.frame():
+                    a *= np.take(depth.ravel(), sel, mode="clip", out=ws.empty(k, np.float32))
+                a[1] += r
+                a /= self.cell
+                # within a few grid sizes of it (depths are under max_range): 32 bits hold them
+                np.copyto(ij, np.floor(a, out=a), casting="unsafe")
+            # an index off the grid goes to its extra row or column: read as unsigned, a
+            # negative one is past the grid's end too
+            np.minimum(ij.view(np.uint32), np.array([[n1], [n2]], np.uint32),
+                       out=ij.view(np.uint32))  # fmt: skip
+            cell = np.multiply(ij[0], m2, out=ws.empty(k, np.int32))
+            cell += ij[1]
+            # the structure points (labelled STRUCTURE) are counted in a second grid behind
+            # the first, so that one histogram holds both
+            with ws.frame():
+                point_h = np.take(heights.ravel(), sel, mode="clip", out=ws.empty(k))
+                structure = np.greater(point_h, self.fixed_height, out=ws.empty(k, bool))
+                np.add(cell, m1 * m2, out=cell, where=structure)
+            hist = ws.empty(2 * m1 * m2, np.int64)
+            hist.fill(0)
+            np.add.at(hist, cell, 1)  # numpy's indexed fast path: bincount's speed, in place
+            hist = hist.reshape(2, m1, m2)[:, :n1, :n2]
+            # a point's cluster by its cell; off the grid and in the structure grid: none (0)
+            cell_id = ws.empty((2, m1, m2), np.int32)
+            cell_id[0, :n1, :n2] = _grid_clusters(hist[0], hist[1], self.min_cell_points)
+            cell_id[0, n1], cell_id[0, :, n2], cell_id[1] = 0, 0, 0
+            ids = np.take(cell_id.ravel(), cell, mode="clip", out=ws.empty(k, np.int32))
+            keep = np.greater(ids, 0, out=ws.empty(k, bool))
+            return sel[keep], ids[keep]
 
     def _boxes(self, depth, heights, points: np.ndarray, ids: np.ndarray):
         """Proposals of the clusters with enough points reaching high enough, from the
@@ -285,34 +373,39 @@ class RegionProposer:
         columns and top, and its points alone its mask and mean depth: no pass over the
         id image (cheaper than ``ndimage.find_objects``' scan of it)."""
         count = np.bincount(ids)
-        # ids are fewer than the grid's cells: as 16-bit keys numpy sorts them by radix
-        key = ids.astype(np.uint16) if len(count) <= 1 << 16 else ids
-        pts = points[np.argsort(key, kind="stable")]
         end = np.cumsum(count)
         start = end - count
-        width = depth.shape[1]
-        rows = pts // width
-        cols = pts - rows * width
         top = np.full(len(count), -np.inf)
         x0, x1 = np.zeros(len(count), np.int64), np.zeros(len(count), np.int64)
         nonempty = np.flatnonzero(count)
-        if len(nonempty):
-            seg = start[nonempty]
-            top[nonempty] = np.maximum.reduceat(heights.ravel()[pts], seg)
-            x0[nonempty] = np.minimum.reduceat(cols, seg)
-            x1[nonempty] = np.maximum.reduceat(cols, seg) + 1
-        # each cluster's depths in row-major order, as depth[box][mask] would give them
-        depths = depth.ravel()[pts]
+        # ids are fewer than the grid's cells: as 16-bit keys numpy sorts them by radix
+        key = ids.astype(np.uint16) if len(count) <= 1 << 16 else ids
+        order = np.argsort(key, kind="stable")
+        k, width = len(points), depth.shape[1]
         props = []
-        for k in np.flatnonzero((count >= max(self.min_points, 1)) & (top >= self.min_top)):
-            seg = slice(start[k], end[k])
-            y0, y1 = int(rows[start[k]]), int(rows[end[k] - 1]) + 1
-            box = (int(x0[k]), y0, int(x1[k]), y1)
-            w = box[2] - box[0]
-            mask = np.zeros((y1 - y0) * w, bool)
-            mask[(rows[seg] - y0) * w + (cols[seg] - box[0])] = True
-            mask = mask.reshape(y1 - y0, w)
-            props.append(Proposal(box, mask, int(count[k]), float(depths[seg].mean())))
+        with self._scratch.frame() as ws:
+            pts = np.take(points, order, mode="clip", out=ws.empty(k, points.dtype))
+            rows = np.floor_divide(pts, width, out=ws.empty(k, pts.dtype))
+            cols = np.multiply(rows, width, out=ws.empty(k, pts.dtype))
+            np.subtract(pts, cols, out=cols)
+            if len(nonempty):
+                seg = start[nonempty]
+                with ws.frame():
+                    point_h = np.take(heights.ravel(), pts, mode="clip", out=ws.empty(k))
+                    top[nonempty] = np.maximum.reduceat(point_h, seg)
+                x0[nonempty] = np.minimum.reduceat(cols, seg)
+                x1[nonempty] = np.maximum.reduceat(cols, seg) + 1
+            # each cluster's depths in row-major order, as depth[box][mask] would give them
+            depths = np.take(depth.ravel(), pts, mode="clip", out=ws.empty(k, np.float32))
+            for c in np.flatnonzero((count >= max(self.min_points, 1)) & (top >= self.min_top)):
+                seg = slice(start[c], end[c])
+                y0, y1 = int(rows[start[c]]), int(rows[end[c] - 1]) + 1
+                box = (int(x0[c]), y0, int(x1[c]), y1)
+                w = box[2] - box[0]
+                mask = np.zeros((y1 - y0) * w, bool)
+                mask[(rows[seg] - y0) * w + (cols[seg] - box[0])] = True
+                mask = mask.reshape(y1 - y0, w)
+                props.append(Proposal(box, mask, int(count[c]), float(depths[seg].mean())))
         return props
 
 

@@ -53,15 +53,29 @@ def _num_threads(threads: int | None):
 
 
 @contextmanager
+def _opencv_threads(threads: int):
+    """OpenCV's own thread pool (threadpoolctl does not see it) for the block."""
+    import cv2
+
+    old = cv2.getNumThreads()
+    cv2.setNumThreads(int(threads))
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(old)
+
+
+@contextmanager
 def limit_threads(threads: int):
-    """Limit torch *and* the BLAS/OpenMP pools numpy and scipy use to ``threads``.
+    """Limit torch *and* the BLAS/OpenMP pools numpy and scipy use, and OpenCV's, to
+    ``threads``.
 
     ``measure_latency(threads=...)`` sets torch's count only; a numpy pipeline (the region
     proposals of paper 000, "4 ms on a single CPU core") needs this to run on one core.
     """
     from threadpoolctl import threadpool_limits
 
-    with _num_threads(threads), threadpool_limits(limits=int(threads)):
+    with _num_threads(threads), threadpool_limits(limits=int(threads)), _opencv_threads(threads):
         yield int(threads)
 
 
