@@ -344,7 +344,7 @@ class RegionProposer:
             # negative one is past the grid's end too
             np.minimum(ij.view(np.uint32), np.array([[n1], [n2]], np.uint32),
                        out=ij.view(np.uint32))  # fmt: skip
-            cell = np.multiply(ij[0], m2, out=ws.empty(k, np.int32))
+            cell = np.multiply(ij[0], m2, out=ws.empty(k, np.intp))  # an index: intp
             cell += ij[1]
             # the structure points (labelled STRUCTURE) are counted in a second grid behind
             # the first, so that one histogram holds both
@@ -352,10 +352,7 @@ class RegionProposer:
                 point_h = np.take(heights.ravel(), sel, mode="clip", out=ws.empty(k))
                 structure = np.greater(point_h, self.fixed_height, out=ws.empty(k, bool))
                 np.add(cell, m1 * m2, out=cell, where=structure)
-            hist = ws.empty(2 * m1 * m2, np.int64)
-            hist.fill(0)
-            np.add.at(hist, cell, 1)  # numpy's indexed fast path: bincount's speed, in place
-            hist = hist.reshape(2, m1, m2)[:, :n1, :n2]
+            hist = np.bincount(cell, minlength=2 * m1 * m2).reshape(2, m1, m2)[:, :n1, :n2]
             # a point's cluster by its cell; off the grid and in the structure grid: none (0)
             cell_id = ws.empty((2, m1, m2), np.int32)
             cell_id[0, :n1, :n2] = _grid_clusters(hist[0], hist[1], self.min_cell_points)
