@@ -79,6 +79,11 @@ def test_results_table_rows_have_the_contract_columns():
     assert by["person/donet: onnxruntime speed-up over eager fp32"]["ours"] == "failed"
     assert by["donet: fast path, Hz at batch 20"]["ours"] == 50.0
     assert "warehouse: not measured" in by
+    assert not any("region proposals" in q for q in by)  # not timed: no row
+    m.update(proposal_ms=3.4, proposal={"median_ms": 3.4, "minor_faults_per_call": 12.4})
+    row = lp.results_table(m, batch=20, all_threads=2, ratio_threads=1)[-2]
+    assert row["quantity"].startswith("region proposals") and row["ours"] == 3.4
+    assert row["note"].endswith(", 12 page faults per call")
 
 
 def test_streaming_claim_needs_ratio_and_accuracy():

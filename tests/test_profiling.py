@@ -1,6 +1,7 @@
 import math
 import time
 
+import numpy as np
 import pytest
 import torch
 from torch import nn
@@ -54,6 +55,25 @@ def test_measure_latency_keys_threads_and_inference_mode():
         assert math.isfinite(out[k]) and out[k] >= 0
     assert out["median_ms"] > 0
     assert out["p10_ms"] <= out["median_ms"] <= out["p90_ms"]
+
+
+def test_measure_latency_counts_the_page_faults_of_fresh_memory():
+    size = 64 << 20  # above glibc's largest mmap threshold: fresh pages on every call
+
+    def fresh():
+        np.frombuffer(bytearray(size), np.uint8)[::4096] = 1  # touch each 4 KB page
+
+    kept = np.zeros(size, np.uint8)
+
+    def reused():
+        kept[::4096] = 1
+
+    a = pf.measure_latency(fresh, warmup=1, repeats=3)
+    b = pf.measure_latency(reused, warmup=1, repeats=3)
+    if a["minor_faults_per_call"] is None:
+        pytest.skip("no page-fault counts on this OS")
+    assert a["minor_faults_per_call"] > 0.5 * size / 4096
+    assert b["minor_faults_per_call"] < 100
 
 
 def test_threads_restored_after_error_and_custom_sync():

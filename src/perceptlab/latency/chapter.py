@@ -354,7 +354,9 @@ def optimisation_rows(opt: dict) -> list[dict]:
 
 
 def proposals(run, S, profile: str, seed: int) -> dict | None:
-    """Median ms of notebook 04's ``RegionProposer`` per full frame, on one thread."""
+    """Median ms of notebook 04's ``RegionProposer`` per full frame, on one thread (torch,
+    BLAS, OpenMP and OpenCV), with the page faults per call: a call that gets fresh pages
+    from the C allocator pays a fault of a few microseconds for each 4 KB it touches."""
     from perceptlab.person.generate import load_frames
     from perceptlab.person.proposals import RegionProposer
     from perceptlab.person.scenes import KINECT2
@@ -369,7 +371,7 @@ def proposals(run, S, profile: str, seed: int) -> dict | None:
         res = timing.measure_latency(
             lambda: proposer.propose(next(cycle)),
             threads=1,
-            warmup=S.warmup,
-            repeats=max(S.repeats, len(frames)),
+            warmup=max(S.warmup, len(frames)),  # each frame once: the scratch stack's size
+            repeats=max(S.repeats, 3 * len(frames)),  # three rounds: a shared machine's pace
         )
     return {**res, "frames": len(frames), "shape": list(frames[0].depth.shape[::-1])}

@@ -306,12 +306,14 @@ def results_table(m: dict, *, batch: int, all_threads: int, ratio_threads: int) 
                 }
             )
     if m.get("proposal_ms") is not None:
+        faults = (m.get("proposal") or {}).get("minor_faults_per_call")
         table.append(
             {
                 "quantity": "region proposals per Kinect2 frame, one core (ms)",
                 "paper": 4,
                 "ours": round(m["proposal_ms"], 2),
-                "note": "paper: i7-7700H, C++ [7]; ours: numpy/scipy RegionProposer",
+                "note": "paper: i7-7700H, C++ [7]; ours: numpy/OpenCV RegionProposer"
+                + ("" if faults is None else f", {faults:.0f} page faults per call"),
             }
         )
     for part, why in m["missing"].items():

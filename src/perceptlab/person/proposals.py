@@ -218,6 +218,10 @@ class RegionProposer:
     cell needs to count as occupied, ``min_points`` / ``min_top`` drop clusters with too
     few points or lower than ``min_top`` m. ``plane`` None estimates the ground by RANSAC
     on every frame (seeded by ``seed``); a known plane (n, d) skips it.
+
+    A proposer writes each frame's arrays into memory it keeps (a
+    :class:`~perceptlab.scratch.Scratch` stack), so a frame allocates little: one proposer
+    per thread.
     """
 
     camera: PinholeCamera

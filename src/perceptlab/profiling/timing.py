@@ -103,7 +103,8 @@ def measure_latency(
     ``device`` is CUDA and nothing on CPU.
 
     Returns ``{median_ms, iqr_ms (p75 - p25), p10_ms, p90_ms, mean_ms, min_ms, repeats,
-    threads, device}``.
+    threads, device, minor_faults_per_call}`` (the mean over the timed calls, of the whole
+    process; None where the OS does not say).
     """
     if repeats < 1 or warmup < 0:
         raise ValueError(f"need repeats >= 1 and warmup >= 0, got {repeats=}, {warmup=}")
@@ -114,13 +115,31 @@ def measure_latency(
             fn()
         if sync is not None:
             sync()
+        faults0 = _minor_faults()
         for i in range(repeats):
             t0 = time.perf_counter()
             fn()
             if sync is not None:
                 sync()
             times[i] = time.perf_counter() - t0
-    return {**_summary(times * 1e3), "threads": int(n_threads), "device": str(device)}
+        faults = _minor_faults()
+    per_call = None if faults is None else (faults - faults0) / repeats
+    return {
+        **_summary(times * 1e3),
+        "threads": int(n_threads),
+        "device": str(device),
+        "minor_faults_per_call": per_call,
+    }
+
+
+def _minor_faults() -> int | None:
+    """The process's minor page faults so far (None where ``resource`` is missing): a
+    call that gets fresh memory from the C allocator pays one per 4 KB page it touches."""
+    try:
+        import resource
+    except ImportError:  # Windows
+        return None
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
 def _summary(ms: np.ndarray) -> dict:
