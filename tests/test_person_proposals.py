@@ -209,7 +209,7 @@ def test_ransac_on_a_depth_image_finds_the_floor():
 
 
 def test_image_points_are_drawn_uniformly_among_the_valid_pixels():
-    from perceptlab.person.proposals import _ImagePoints
+    from perceptlab.person.ground import _ImagePoints
 
     h, w = 40, 50
     depth = np.zeros((h, w), np.float32)
