@@ -114,22 +114,18 @@ class RegionProposer:
     fixed_height: float = 2.3
     max_range: float = 12.0
     seed: int = 0
-    # per-column and per-row ray coordinates (u, v) and the flat pixel indices of the
-    # camera, computed once; the arrays a frame's pipeline writes into, kept across frames
+    # per-column and per-row ray coordinates (u, v) of the camera, computed once; the
+    # arrays a frame's pipeline writes into, kept across frames
     _uv: tuple | None = field(default=None, init=False, repr=False, compare=False)
     _scratch: Scratch = field(default_factory=Scratch, init=False, repr=False, compare=False)
 
-    def _pixel_rays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(u (W,), v (H,), flat (H*W,) int32)``: the ray through pixel (row, col) is
-        (u[col], v[row], 1), and ``flat`` numbers the pixels in row-major order."""
+    def _pixel_rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(u (W,), v (H,))``: the ray through pixel (row, col) is (u[col], v[row], 1)."""
         if self._uv is None:
             cam = self.camera
-            if cam.width * cam.height >= 1 << 31:
-                raise ValueError(f"camera of {cam.width}x{cam.height} pixels: too large")
             self._uv = (
                 (np.arange(cam.width) - cam.cx) / cam.fx,
                 (np.arange(cam.height) - cam.cy) / cam.fy,
-                np.arange(cam.width * cam.height, dtype=np.int32),
             )
         return self._uv
 
@@ -147,7 +143,7 @@ class RegionProposer:
         return depth, valid
 
     def _ransac(self, depth, valid) -> tuple[np.ndarray, float]:
-        u, v, _ = self._pixel_rays()
+        u, v = self._pixel_rays()
         rng = np.random.default_rng(self.seed)
         return ransac_ground_plane(_ImagePoints(u, v, depth, valid), rng, scratch=self._scratch)
 
@@ -169,7 +165,7 @@ class RegionProposer:
             n, d = plane
             n = np.asarray(n, float)
             # every per-pixel quantity is depth times a ray's dot product: no (H, W, 3) cloud
-            u, v, _ = self._pixel_rays()
+            u, v = self._pixel_rays()
             heights = _ray_dot(u, v, n, out=ws.empty(depth.shape))
             heights *= depth  # in place: the same products as depth * ray_dot, one buffer
             heights += d
@@ -199,14 +195,13 @@ class RegionProposer:
         r = self.max_range
         n1, n2 = int(np.ceil(r / self.cell)), int(np.ceil(2 * r / self.cell))
         m1, m2 = n1 + 1, n2 + 1  # the grid with one more row and column: the points off it
-        u, v, flat = self._pixel_rays()
+        u, v = self._pixel_rays()
         with self._scratch.frame() as ws:
-            # the object and structure points' pixels, as intp: np.take converts other
-            # indices into a new array (and with mode "clip" it writes into ``out`` directly)
-            sel32 = flat[above.ravel()]
-            k, width = len(sel32), depth.shape[1]
-            sel = ws.empty(k, np.intp)
-            sel[:] = sel32
+            # the object and structure points' pixels; indices stay intp, since np.take
+            # converts any other index type into a new array first (and with mode "clip"
+            # it writes into ``out`` directly)
+            sel = np.flatnonzero(above)
+            k, width = len(sel), depth.shape[1]
             rows = np.floor_divide(sel, width, out=ws.empty(k, np.intp))
             cols = np.multiply(rows, width, out=ws.empty(k, np.intp))
             np.subtract(sel, cols, out=cols)
