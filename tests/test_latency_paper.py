@@ -83,7 +83,12 @@ def test_results_table_rows_have_the_contract_columns():
     m.update(proposal_ms=3.4, proposal={"median_ms": 3.4, "minor_faults_per_call": 12.4})
     row = lp.results_table(m, batch=20, all_threads=2, ratio_threads=1)[-2]
     assert row["quantity"].startswith("region proposals") and row["ours"] == 3.4
-    assert row["note"].endswith(", 12 page faults per call")
+    assert row["note"].endswith("numpy and OpenCV, 12 page faults per call")
+    base = {"median_ms": 6.8, "minor_faults_per_call": 0.0, "backend": "numpy"}
+    m["proposal"].update(backend="numba", baseline=base)
+    row = lp.results_table(m, batch=20, all_threads=2, ratio_threads=1)[-2]
+    assert "compiled loops (Numba)" in row["note"]
+    assert row["note"].endswith("; its numpy path 6.80 ms (0.50x of it)")
 
 
 def test_streaming_claim_needs_ratio_and_accuracy():

@@ -355,8 +355,10 @@ def optimisation_rows(opt: dict) -> list[dict]:
 
 def proposals(run, S, profile: str, seed: int) -> dict | None:
     """Median ms of notebook 04's ``RegionProposer`` per full frame, on one thread (torch,
-    BLAS, OpenMP and OpenCV), with the page faults per call: a call that gets fresh pages
-    from the C allocator pays a fault of a few microseconds for each 4 KB it touches."""
+    BLAS, OpenMP and OpenCV), with the page faults per call (a call that gets fresh pages
+    from the C allocator pays a fault of a few microseconds for each 4 KB it touches) and
+    the backend that ran; ``baseline``: the same for its numpy path, timed right after,
+    where the default ran the compiled loops."""
     from perceptlab.person.generate import load_frames
     from perceptlab.person.proposals import RegionProposer
     from perceptlab.person.scenes import KINECT2
@@ -365,13 +367,25 @@ def proposals(run, S, profile: str, seed: int) -> dict | None:
     frames = load_frames(frames_dir)
     if not frames:
         return {"missing": f"no full frames in {frames_dir}"}
-    proposer = RegionProposer(KINECT2)
-    cycle = itertools.cycle([f.depth for f in frames])
-    with timing.limit_threads(1):
-        res = timing.measure_latency(
-            lambda: proposer.propose(next(cycle)),
-            threads=1,
-            warmup=max(S.warmup, len(frames)),  # each frame once: the scratch stack's size
-            repeats=max(S.repeats, 3 * len(frames)),  # three rounds: a shared machine's pace
-        )
-    return {**res, "frames": len(frames), "shape": list(frames[0].depth.shape[::-1])}
+
+    def timed(proposer):
+        cycle = itertools.cycle([f.depth for f in frames])
+        with timing.limit_threads(1):
+            res = timing.measure_latency(
+                lambda: proposer.propose(next(cycle)),
+                threads=1,
+                warmup=max(S.warmup, len(frames)),  # each frame once: the scratch stack's size
+                repeats=max(S.repeats, 3 * len(frames)),  # three rounds: the machine's pace
+            )
+        return {**res, "backend": proposer.backend_used}
+
+    res = timed(RegionProposer(KINECT2))
+    baseline = (
+        None if res["backend"] == "numpy" else timed(RegionProposer(KINECT2, backend="numpy"))
+    )
+    return {
+        **res,
+        "baseline": baseline,
+        "frames": len(frames),
+        "shape": list(frames[0].depth.shape[::-1]),
+    }

@@ -306,14 +306,24 @@ def results_table(m: dict, *, batch: int, all_threads: int, ratio_threads: int) 
                 }
             )
     if m.get("proposal_ms") is not None:
-        faults = (m.get("proposal") or {}).get("minor_faults_per_call")
+        proposal = m.get("proposal") or {}
+        faults, base = proposal.get("minor_faults_per_call"), proposal.get("baseline")
+        backend = {"numba": "compiled loops (Numba)", "numpy": "numpy"}.get(
+            proposal.get("backend"), "numpy"
+        )
         table.append(
             {
                 "quantity": "region proposals per Kinect2 frame, one core (ms)",
                 "paper": 4,
                 "ours": round(m["proposal_ms"], 2),
-                "note": "paper: i7-7700H, C++ [7]; ours: numpy/OpenCV RegionProposer"
-                + ("" if faults is None else f", {faults:.0f} page faults per call"),
+                "note": f"paper: i7-7700H, C++ [7]; ours: RegionProposer, {backend} and OpenCV"
+                + ("" if faults is None else f", {faults:.0f} page faults per call")
+                + (
+                    ""
+                    if not base
+                    else f"; its numpy path {base['median_ms']:.2f} ms "
+                    f"({m['proposal_ms'] / base['median_ms']:.2f}x of it)"
+                ),
             }
         )
     for part, why in m["missing"].items():

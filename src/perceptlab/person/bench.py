@@ -3,8 +3,9 @@ the training throughput of the person nets (samples/s of a triple-task optimizer
 eager fp32 against the accel fast path: bf16 autocast + channels_last where the CPU has it).
 
 The paper's preprocessing (point cloud, ground plane, labels, ground histogram,
-clusters, boxes) takes 4 ms on one CPU core in C++; this measures our numpy version on
-twin frames, single-threaded, as the median over frames and repeats.
+clusters, boxes) takes 4 ms on one CPU core in C++; this measures our proposer on twin
+frames, single-threaded, as the median over frames and repeats: with its compiled loops
+(Numba) where installed, and its numpy path as the baseline.
 """
 
 from __future__ import annotations
@@ -78,8 +79,8 @@ def training_throughput(quick: bool = False) -> list[dict]:
 
 
 def run(quick: bool = False) -> dict:
-    """``make bench`` rows of notebook 04: region proposals per Kinect2 frame and training
-    samples/s."""
+    """``make bench`` rows of notebook 04: region proposals per Kinect2 frame (the default
+    backend, and numpy's as the baseline, in interleaved rounds) and training samples/s."""
     from perceptlab.person.proposals import RegionProposer, plane_from_pose
     from perceptlab.person.scenes import KINECT2
     from perceptlab.person.twin import full_frame, person_identities
@@ -88,23 +89,35 @@ def run(quick: bool = False) -> dict:
     rng = np.random.default_rng(0)
     shapes = person_identities(4, rng)
     frames = [full_frame(shapes, rng) for _ in range(2 if quick else 6)]
-    proposer = RegionProposer(KINECT2)
-    times, n_props = [], []
+    default = RegionProposer(KINECT2)
+    proposers = {default.backend_used: default}
+    proposers.setdefault("numpy", RegionProposer(KINECT2, backend="numpy"))
+    times = {(b, plane): [] for b in proposers for plane in ("ransac", "known")}
+    n_props = []
     with limit_threads(1):  # one core, as the paper's figure (BLAS, OpenMP and OpenCV)
+        for p in proposers.values():  # warm-up: compiled loops, scratch stacks
+            p.propose(frames[0].depth)
+        # rounds of every frame by each backend in turn: the machine's pace drifts
         for _ in range(2 if quick else 5):
-            for fr in frames:
-                t0 = time.perf_counter()
-                props = proposer.propose(fr.depth)
-                times.append(time.perf_counter() - t0)
-                n_props.append(len(props))
-        known = []
-        for fr in frames:
-            t0 = time.perf_counter()
-            proposer.propose(fr.depth, plane_from_pose(fr.T_cw))
-            known.append(time.perf_counter() - t0)
+            for backend, proposer in proposers.items():
+                for fr in frames:
+                    t0 = time.perf_counter()
+                    props = proposer.propose(fr.depth)
+                    times[backend, "ransac"].append(time.perf_counter() - t0)
+                    n_props.append(len(props))
+                    plane = plane_from_pose(fr.T_cw)
+                    t0 = time.perf_counter()
+                    proposer.propose(fr.depth, plane)
+                    times[backend, "known"].append(time.perf_counter() - t0)
+    ms = {k: round(1000 * float(np.median(v)), 2) for k, v in times.items()}
+    used = default.backend_used
     return {
-        "proposal_ms_per_frame_512x424_1core": round(1000 * float(np.median(times)), 2),
-        "proposal_ms_known_plane": round(1000 * float(np.median(known)), 2),
+        "proposal_backend": used,
+        "proposal_ms_per_frame_512x424_1core": ms[used, "ransac"],
+        "proposal_ms_known_plane": ms[used, "known"],
+        "proposal_ms_numpy": ms["numpy", "ransac"],
+        "proposal_ms_known_plane_numpy": ms["numpy", "known"],
+        "proposal_ratio_to_numpy": round(ms[used, "ransac"] / ms["numpy", "ransac"], 3),
         "proposals_per_frame": float(np.mean(n_props)),
         "frames": len(frames),
         "paper_ms": 4.0,

@@ -16,10 +16,12 @@ with unit normal ``n`` pointing up, so the height of a point ``p`` is ``n . p + 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 
+from perceptlab.person import kernels
 from perceptlab.person.ground import _cross3, _ImagePoints, plane_from_pose, ransac_ground_plane
 from perceptlab.scratch import Scratch
 from perceptlab.sim import PinholeCamera
@@ -91,6 +93,25 @@ def label_points(
     return lab
 
 
+BACKENDS = ("auto", "numba", "numpy")
+
+
+class _Clusters(NamedTuple):
+    """The clustered points of a frame, grouped by cluster id and row-major within each:
+    flat pixel indices, and (from the compiled loops only, else None) rows, columns and
+    depths; per cluster id (L,): points (0 for id 0, no cluster), first and
+    one-past-last column, highest point (m)."""
+
+    pixels: np.ndarray
+    rows: np.ndarray | None
+    cols: np.ndarray | None
+    depths: np.ndarray | None
+    count: np.ndarray
+    x0: np.ndarray
+    x1: np.ndarray
+    top: np.ndarray
+
+
 @dataclass
 class RegionProposer:
     """The candidate generator as an estimator: ``propose(depth) -> list[Proposal]``.
@@ -99,6 +120,11 @@ class RegionProposer:
     cell needs to count as occupied, ``min_points`` / ``min_top`` drop clusters with too
     few points or lower than ``min_top`` m. ``plane`` None estimates the ground by RANSAC
     on every frame (seeded by ``seed``); a known plane (n, d) skips it.
+
+    ``backend`` says what runs the passes over the points: ``"numba"`` the compiled
+    loops of :mod:`perceptlab.person.kernels`, ``"numpy"`` whole-array numpy operations,
+    ``"auto"`` (default) the loops where Numba is installed; both give the same
+    proposals bit for bit, and ``backend_used`` says which ran.
 
     A proposer writes each frame's arrays into memory it keeps (a
     :class:`~perceptlab.scratch.Scratch` stack), so a frame allocates little: one proposer
@@ -114,10 +140,28 @@ class RegionProposer:
     fixed_height: float = 2.3
     max_range: float = 12.0
     seed: int = 0
+    backend: str = "auto"
     # per-column and per-row ray coordinates (u, v) of the camera, computed once; the
     # arrays a frame's pipeline writes into, kept across frames
     _uv: tuple | None = field(default=None, init=False, repr=False, compare=False)
     _scratch: Scratch = field(default_factory=Scratch, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.backend not in BACKENDS:
+            raise ValueError(
+                f"RegionProposer: backend must be one of {BACKENDS}, got {self.backend!r}"
+            )
+        if self.backend == "numba" and not kernels.available():
+            raise ValueError(
+                "RegionProposer: backend='numba' needs numba installed (pip install numba)"
+            )
+
+    @property
+    def backend_used(self) -> str:
+        """``"numba"`` or ``"numpy"``: what ``propose`` runs with this ``backend``."""
+        if self.backend == "auto":
+            return "numba" if kernels.available() else "numpy"
+        return self.backend
 
     def _pixel_rays(self) -> tuple[np.ndarray, np.ndarray]:
         """``(u (W,), v (H,))``: the ray through pixel (row, col) is (u[col], v[row], 1)."""
@@ -129,18 +173,21 @@ class RegionProposer:
             )
         return self._uv
 
-    def _valid(self, depth) -> tuple[np.ndarray, np.ndarray]:
-        """``depth`` as float32 (H, W), checked against the camera, and its valid pixels
-        (an array of the open scratch frame)."""
+    def _checked(self, depth) -> np.ndarray:
+        """``depth`` as float32 (H, W), checked against the camera."""
         depth = np.asarray(depth, np.float32)
         cam = self.camera
         if depth.shape != (cam.height, cam.width):
             raise ValueError(f"depth shape {depth.shape} != camera {(cam.height, cam.width)}")
+        return depth
+
+    def _valid(self, depth) -> np.ndarray:
+        """The valid pixels of a checked ``depth`` (an array of the open scratch frame)."""
         ws = self._scratch
         valid = np.greater(depth, 0, out=ws.empty(depth.shape, bool))
         with ws.frame():
             valid &= np.less(depth, self.max_range, out=ws.empty(depth.shape, bool))
-        return depth, valid
+        return valid
 
     def _ransac(self, depth, valid) -> tuple[np.ndarray, float]:
         u, v = self._pixel_rays()
@@ -150,7 +197,8 @@ class RegionProposer:
     def ground_plane(self, depth: np.ndarray) -> tuple[np.ndarray, float]:
         """The ground plane (n, d) that ``propose`` estimates by RANSAC for this frame."""
         with self._scratch.frame():
-            return self._ransac(*self._valid(depth))
+            depth = self._checked(depth)
+            return self._ransac(depth, self._valid(depth))
 
     def propose(self, depth: np.ndarray, plane=None, *, return_labels: bool = False):
         """Region proposals of one depth frame (H, W) in metres; see the module docstring.
@@ -158,50 +206,116 @@ class RegionProposer:
         With ``return_labels`` also returns the per-pixel point labels and cluster ids.
         """
         # the frame's arrays live on the proposer's stack (what it returns is new)
-        with self._scratch.frame() as ws:
-            depth, valid = self._valid(depth)
+        with self._scratch.frame():
+            depth = self._checked(depth)
+            valid = None
             if plane is None:
+                valid = self._valid(depth)
                 plane = self._ransac(depth, valid)
             n, d = plane
             n = np.asarray(n, float)
-            # every per-pixel quantity is depth times a ray's dot product: no (H, W, 3) cloud
-            u, v = self._pixel_rays()
-            heights = _ray_dot(u, v, n, out=ws.empty(depth.shape))
-            heights *= depth  # in place: the same products as depth * ray_dot, one buffer
-            heights += d
-            # points above the ground band (object or fixed structure): the label image's
-            # ``labels >= OBJECT`` without building it (it is built only when asked for)
-            above = np.greater_equal(heights, self.ground_tol, out=ws.empty(depth.shape, bool))
-            above &= valid
-            points, ids = self._clusters(depth, heights, above, n)
-            props = self._boxes(depth, heights, points, ids)
+            if self.backend_used == "numba":
+                clusters = self._clusters_compiled(depth, n, d)
+            else:
+                clusters = self._clusters_numpy(depth, valid, n, d)
+            props = self._proposals(depth, clusters)
             if not return_labels:
                 return props
+            valid = self._valid(depth) if valid is None else valid
             labels = label_points(
-                heights, valid, ground_tol=self.ground_tol, fixed_height=self.fixed_height
-            )
-        clusters = np.zeros(depth.shape, np.int32)
-        clusters.ravel()[points] = ids
-        return props, labels, clusters
+                self._heights(depth, n, d), valid, ground_tol=self.ground_tol,
+                fixed_height=self.fixed_height,
+            )  # fmt: skip
+            points, count = clusters.pixels, clusters.count
+            cluster_image = np.zeros(depth.shape, np.int32)
+            cluster_image.ravel()[points] = np.repeat(np.arange(len(count), dtype=np.int32), count)
+        return props, labels, cluster_image
 
-    def _clusters(self, depth, heights, above: np.ndarray, n: np.ndarray):
-        """The clustered object points from the ground histogram of object points;
-        ``above`` (H, W): the points above the ground band. Returns their flat pixel
-        indices (ascending, so in row-major order) and cluster ids (>= 1), new arrays."""
-        # two in-plane axes: the camera's viewing direction and the right, both flattened
+    def _heights(self, depth, n, d) -> np.ndarray:
+        """(H, W) float64 heights over the plane (n, d), on the open scratch frame: every
+        per-pixel quantity is depth times a ray's dot product, no (H, W, 3) cloud."""
+        u, v = self._pixel_rays()
+        heights = _ray_dot(u, v, n, out=self._scratch.empty(depth.shape))
+        heights *= depth  # in place: the same products as depth * ray_dot, one buffer
+        heights += d
+        return heights
+
+    def _plane_axes(self, n):
+        """The ground grid: two in-plane axes (the camera's viewing direction and the
+        right, both flattened) and its size (n1, n2) in cells."""
         e1 = np.array([0.0, 0.0, 1.0]) - n[2] * n
         e1 /= np.linalg.norm(e1)
         e2 = _cross3(n, e1)
         r = self.max_range
-        n1, n2 = int(np.ceil(r / self.cell)), int(np.ceil(2 * r / self.cell))
+        return e1, e2, (int(np.ceil(r / self.cell)), int(np.ceil(2 * r / self.cell)))
+
+    def _cell_ids(self, hist, grid, ws) -> tuple[np.ndarray, int]:
+        """Flat cell index -> cluster id (2 (n1+1) (n2+1),) int32 from the histogram of
+        object and structure points (2, n1+1, n2+1); the extra row and column (the
+        points off the grid) and the structure grid join no cluster. Also the number of
+        labels (ids below it)."""
+        n1, n2 = grid
+        cell_id = ws.empty((2, n1 + 1, n2 + 1), np.int32)
+        cell_id[0, :n1, :n2] = _grid_clusters(
+            hist[0, :n1, :n2], hist[1, :n1, :n2], self.min_cell_points
+        )
+        cell_id[0, n1], cell_id[0, :, n2], cell_id[1] = 0, 0, 0
+        return cell_id.ravel(), int(cell_id.max()) + 1
+
+    def _clusters_compiled(self, depth, n, d):
+        """:meth:`_clusters_numpy`'s result by the two compiled loops: one pass over the
+        image (heights, cells, histogram), one over the points above the ground."""
+        e1, e2, grid = self._plane_axes(n)
+        u, v = self._pixel_rays()
+        h_terms = (u * n[0], v * n[1] + n[2])  # the terms of _ray_dot
+        a_terms = (np.multiply.outer([e1[0], e2[0]], u),
+                   np.multiply.outer([e1[1], e2[1]], v) + [[e1[2]], [e2[2]]])  # fmt: skip
+        ws, size = self._scratch, depth.size
+        points = [ws.empty(size, t) for t in (np.int32, np.int32, np.int32, np.float64)]
+        hist = ws.empty((2, grid[0] + 1, grid[1] + 1), np.int64)
+        hist.fill(0)
+        k = kernels.pixel_cells(
+            depth, self.max_range, h_terms, d, self.ground_tol, self.fixed_height, a_terms,
+            self.max_range, self.cell, grid, (points, hist.ravel()),
+        )  # fmt: skip
+        cell_id, n_labels = self._cell_ids(hist, grid, ws)
+        order = [ws.empty(k, t) for t in (np.intp, np.int32, np.int32, np.float32)]
+        count = np.zeros(n_labels, np.int64)
+        x0, x1 = np.full(n_labels, depth.shape[1], np.int64), np.zeros(n_labels, np.int64)
+        top = np.full(n_labels, -np.inf)
+        total = kernels.cluster_points(
+            [p[:k] for p in points], depth, cell_id, n_labels,
+            (ws.empty(k, np.int32), order, count, x0, x1, top),
+        )  # fmt: skip
+        count[0] = 0  # the points of no cluster, which the loop counted first
+        return _Clusters(*(o[:total] for o in order), count, x0, x1, top)
+
+    def _clusters_numpy(self, depth, valid, n, d):
+        """The clusters of the ground histogram of object points, in numpy: the
+        clustered points' flat pixel indices grouped by cluster id (ascending within
+        each, so in row-major order), the points per id (0: none), each cluster's first
+        and one-past-last column and its highest point ((L,) each). Arrays of the open
+        scratch frame."""
+        valid = self._valid(depth) if valid is None else valid
+        heights = self._heights(depth, n, d)
+        # points above the ground band (object or fixed structure): the label image's
+        # ``labels >= OBJECT`` without building it (it is built only when asked for)
+        above = np.greater_equal(
+            heights, self.ground_tol, out=self._scratch.empty(depth.shape, bool)
+        )
+        above &= valid
+        e1, e2, grid = self._plane_axes(n)
+        n1, n2 = grid
+        r = self.max_range
         m1, m2 = n1 + 1, n2 + 1  # the grid with one more row and column: the points off it
         u, v = self._pixel_rays()
-        with self._scratch.frame() as ws:
-            # the object and structure points' pixels; indices stay intp, since np.take
-            # converts any other index type into a new array first (and with mode "clip"
-            # it writes into ``out`` directly)
-            sel = np.flatnonzero(above)
-            k, width = len(sel), depth.shape[1]
+        ws = self._scratch
+        # the object and structure points' pixels; indices stay intp, since np.take
+        # converts any other index type into a new array first (and with mode "clip"
+        # it writes into ``out`` directly)
+        sel = np.flatnonzero(above)
+        k, width = len(sel), depth.shape[1]
+        with ws.frame():
             rows = np.floor_divide(sel, width, out=ws.empty(k, np.intp))
             cols = np.multiply(rows, width, out=ws.empty(k, np.intp))
             np.subtract(sel, cols, out=cols)
@@ -220,70 +334,75 @@ class RegionProposer:
                 a /= self.cell
                 # within a few grid sizes of it (depths are under max_range): 32 bits hold them
                 np.copyto(ij, np.floor(a, out=a), casting="unsafe")
-            # an index off the grid goes to its extra row or column: read as unsigned, a
-            # negative one is past the grid's end too
-            np.minimum(ij.view(np.uint32), np.array([[n1], [n2]], np.uint32),
-                       out=ij.view(np.uint32))  # fmt: skip
-            cell = np.multiply(ij[0], m2, out=ws.empty(k, np.intp))  # an index: intp
-            cell += ij[1]
-            # the structure points (labelled STRUCTURE) are counted in a second grid behind
-            # the first, so that one histogram holds both
-            with ws.frame():
-                point_h = np.take(heights.ravel(), sel, mode="clip", out=ws.empty(k))
-                structure = np.greater(point_h, self.fixed_height, out=ws.empty(k, bool))
-                np.add(cell, m1 * m2, out=cell, where=structure)
-            hist = np.bincount(cell, minlength=2 * m1 * m2).reshape(2, m1, m2)[:, :n1, :n2]
-            # a point's cluster by its cell; off the grid and in the structure grid: none (0)
-            cell_id = ws.empty((2, m1, m2), np.int32)
-            cell_id[0, :n1, :n2] = _grid_clusters(hist[0], hist[1], self.min_cell_points)
-            cell_id[0, n1], cell_id[0, :, n2], cell_id[1] = 0, 0, 0
-            ids = np.take(cell_id.ravel(), cell, mode="clip", out=ws.empty(k, np.int32))
-            keep = np.greater(ids, 0, out=ws.empty(k, bool))
-            return sel[keep], ids[keep]
-
-    def _boxes(self, depth, heights, points: np.ndarray, ids: np.ndarray):
-        """Proposals of the clusters with enough points reaching high enough, from the
-        clustered points' flat indices ``points`` (ascending) and ids ``ids``.
-
-        A stable sort by id puts each cluster's points together, still in row-major
-        order, so its first and last point give the box's rows, segment reductions its
-        columns and top, and its points alone its mask and mean depth: no pass over the
-        id image (cheaper than ``ndimage.find_objects``' scan of it)."""
-        count = np.bincount(ids)
-        end = np.cumsum(count)
-        start = end - count
-        top = np.full(len(count), -np.inf)
-        x0, x1 = np.zeros(len(count), np.int64), np.zeros(len(count), np.int64)
+        # an index off the grid goes to its extra row or column: read as unsigned, a
+        # negative one is past the grid's end too
+        np.minimum(ij.view(np.uint32), np.array([[n1], [n2]], np.uint32),
+                   out=ij.view(np.uint32))  # fmt: skip
+        cell = np.multiply(ij[0], m2, out=ws.empty(k, np.intp))  # an index: intp
+        cell += ij[1]
+        # the structure points (labelled STRUCTURE) are counted in a second grid behind
+        # the first, so that one histogram holds both
+        point_h = np.take(heights.ravel(), sel, mode="clip", out=ws.empty(k))
+        with ws.frame():
+            structure = np.greater(point_h, self.fixed_height, out=ws.empty(k, bool))
+            np.add(cell, m1 * m2, out=cell, where=structure)
+        hist = np.bincount(cell, minlength=2 * m1 * m2).reshape(2, m1, m2)
+        # a point's cluster by its cell; off the grid and in the structure grid: none (0)
+        cell_id, n_labels = self._cell_ids(hist, grid, ws)
+        ids = np.take(cell_id, cell, mode="clip", out=ws.empty(k, np.int32))
+        keep = np.greater(ids, 0, out=ws.empty(k, bool))
+        points, ids, point_h = sel[keep], ids[keep], point_h[keep]
+        # a stable sort by id puts each cluster's points together, still in row-major
+        # order, so segment reductions give its columns and top; as 16-bit keys (ids are
+        # fewer than the grid's cells) numpy sorts them by radix
+        count = np.bincount(ids, minlength=n_labels)
+        top = np.full(n_labels, -np.inf)
+        x0, x1 = np.zeros(n_labels, np.int64), np.zeros(n_labels, np.int64)
         nonempty = np.flatnonzero(count)
-        # ids are fewer than the grid's cells: as 16-bit keys numpy sorts them by radix
-        key = ids.astype(np.uint16) if len(count) <= 1 << 16 else ids
+        key = ids.astype(np.uint16) if n_labels <= 1 << 16 else ids
         order = np.argsort(key, kind="stable")
-        k, width = len(points), depth.shape[1]
-        props = []
-        with self._scratch.frame() as ws:
-            pts = np.take(points, order, mode="clip", out=ws.empty(k, points.dtype))
-            rows = np.floor_divide(pts, width, out=ws.empty(k, pts.dtype))
-            cols = np.multiply(rows, width, out=ws.empty(k, pts.dtype))
-            np.subtract(pts, cols, out=cols)
-            if len(nonempty):
-                seg = start[nonempty]
-                with ws.frame():
-                    point_h = np.take(heights.ravel(), pts, mode="clip", out=ws.empty(k))
-                    top[nonempty] = np.maximum.reduceat(point_h, seg)
+        k = len(points)
+        pts = np.take(points, order, mode="clip", out=ws.empty(k, points.dtype))
+        if len(nonempty):
+            seg = (np.cumsum(count) - count)[nonempty]
+            with ws.frame():
+                cols = np.remainder(pts, width, out=ws.empty(k, pts.dtype))
                 x0[nonempty] = np.minimum.reduceat(cols, seg)
                 x1[nonempty] = np.maximum.reduceat(cols, seg) + 1
-            # each cluster's depths in row-major order, as depth[box][mask] would give them
-            depths = np.take(depth.ravel(), pts, mode="clip", out=ws.empty(k, np.float32))
-            for c in np.flatnonzero((count >= max(self.min_points, 1)) & (top >= self.min_top)):
-                seg = slice(start[c], end[c])
-                y0, y1 = int(rows[start[c]]), int(rows[end[c] - 1]) + 1
-                box = (int(x0[c]), y0, int(x1[c]), y1)
-                w = box[2] - box[0]
-                mask = np.zeros((y1 - y0) * w, bool)
-                mask[(rows[seg] - y0) * w + (cols[seg] - box[0])] = True
-                mask = mask.reshape(y1 - y0, w)
-                props.append(Proposal(box, mask, int(count[c]), float(depths[seg].mean())))
-        return props
+            top[nonempty] = np.maximum.reduceat(point_h[order], seg)
+        return _Clusters(pts, None, None, None, count, x0, x1, top)
+
+    def _proposals(self, depth, cl: _Clusters):
+        """Proposals of the clusters with enough points reaching high enough: each
+        cluster's first and last point give the box's rows, and its points alone its mask
+        and mean depth (no pass over an id image, cheaper than ``ndimage.find_objects``'
+        scan of it)."""
+        count = cl.count
+        end = np.cumsum(count)
+        start = end - count
+        chosen = np.flatnonzero((count >= max(self.min_points, 1)) & (cl.top >= self.min_top))
+        width = depth.shape[1]
+        y0, y1 = cl.pixels[start[chosen]] // width, cl.pixels[end[chosen] - 1] // width + 1
+        boxes = np.stack([cl.x0[chosen], y0, cl.x1[chosen], y1], 1).astype(np.int64)
+        if cl.rows is not None:  # the compiled loops sorted the points' rows and columns too
+            masks = kernels.cluster_masks(cl.rows, cl.cols, start, count, chosen, boxes)
+            depths = [cl.depths[s:e] for s, e in zip(start[chosen], end[chosen])]
+        else:
+            masks, depths, flat = [], [], depth.ravel()
+            for c, (bx0, by0, bx1, by1) in zip(chosen, boxes):
+                seg = cl.pixels[start[c] : end[c]]
+                rows, cols = np.divmod(seg, width)
+                w = bx1 - bx0
+                mask = np.zeros((by1 - by0) * w, bool)
+                mask[(rows - by0) * w + (cols - bx0)] = True
+                masks.append(mask.reshape(by1 - by0, w))
+                depths.append(flat[seg])
+        # the mean of each cluster's depths in row-major order, as depth[box][mask] gives
+        # them: np.mean's float32 sum and division, without its Python wrapper
+        return [
+            Proposal(tuple(box), mask, len(z), float(np.add.reduce(z) / len(z)))
+            for box, mask, z in zip(boxes.tolist(), masks, depths)
+        ]
 
 
 def match_persons(proposals, instance: np.ndarray, person_ids, *, min_cover: float = 0.5):
