@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from perceptlab.person import kernels
+from perceptlab.person.ground import ransac_ground_plane
 from perceptlab.person.proposals import RegionProposer, plane_from_pose
 from perceptlab.person.scenes import KINECT2
 from perceptlab.person.twin import full_frame, person_identities
@@ -33,7 +34,9 @@ def test_the_backends_give_the_same_proposals_bit_for_bit():
     n_props = 0
     for _ in range(4):
         frame = full_frame(shapes, rng)
-        for plane in (plane_from_pose(frame.T_cw), None):  # known, and estimated by RANSAC
+        # a known plane, and RANSAC's (whose planes differ by about 1e-15 between the
+        # backends: too little to move any point of these frames across a threshold)
+        for plane in (plane_from_pose(frame.T_cw), None):
             a = fast.propose(frame.depth, plane, return_labels=True)
             b = slow.propose(frame.depth, plane, return_labels=True)
             assert _same(a, b)
@@ -128,6 +131,8 @@ def test_cluster_points_sorts_by_cluster_as_a_stable_sort():
 def test_the_backend_is_checked_and_numpy_runs_without_numba(monkeypatch):
     with pytest.raises(ValueError, match="backend"):
         RegionProposer(KINECT2, backend="cuda")
+    with pytest.raises(ValueError, match="backend 'gpu'"):
+        ransac_ground_plane(np.zeros((10, 3)), np.random.default_rng(0), backend="gpu")
     monkeypatch.setattr(kernels, "numba", None)
     with pytest.raises(ValueError, match="numba"):
         RegionProposer(KINECT2, backend="numba")
@@ -135,3 +140,40 @@ def test_the_backend_is_checked_and_numpy_runs_without_numba(monkeypatch):
     assert rp.backend_used == "numpy"
     frame = full_frame(person_identities(2, np.random.default_rng(0)), np.random.default_rng(1))
     assert rp.propose(frame.depth, plane_from_pose(frame.T_cw))  # proposals, by numpy
+
+
+@needs_numba
+def test_ransac_planes_agree_with_the_numpy_scoring():
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        xz = rng.uniform(-4, 4, (3000, 2))
+        y = 1.1 + np.tan(rng.uniform(-0.3, 0.3)) * xz[:, 1] + rng.normal(0, 0.01, 3000)
+        pts = np.vstack([np.c_[xz[:, 0], y, xz[:, 1]], rng.uniform(-4, 4, (2000, 3))])
+        fast = ransac_ground_plane(pts, np.random.default_rng(seed), backend="numba")
+        slow = ransac_ground_plane(pts, np.random.default_rng(seed), backend="numpy")
+        assert np.allclose(fast[0], slow[0], rtol=0, atol=1e-12)
+        assert fast[1] == pytest.approx(slow[1], abs=1e-12)
+    # no plausible plane (a vertical wall only): the same error from both
+    wall = np.c_[rng.uniform(-2, 2, 500), rng.uniform(-2, 2, 500), np.full(500, 3.0)]
+    for backend in ("numba", "numpy"):
+        with pytest.raises(ValueError, match="no plausible ground plane"):
+            ransac_ground_plane(wall, np.random.default_rng(0), backend=backend)
+
+
+@needs_numba
+def test_compiled_image_points_draw_the_same_points():
+    from perceptlab.person.ground import _CompiledImagePoints, _ImagePoints
+
+    rp = RegionProposer(KINECT2)
+    u, v = rp._pixel_rays()
+    rng = np.random.default_rng(4)
+    depth = (rng.random((KINECT2.height, KINECT2.width)) * 14).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.5] = 0.0  # half without a return, some past 12 m
+    valid = (depth > 0) & (depth < rp.max_range)
+    fast, slow = _CompiledImagePoints(u, v, depth, rp.max_range), _ImagePoints(u, v, depth, valid)
+    assert len(fast) == len(slow) == valid.sum()
+    for k in (4000, 200_000):  # by draws, and every valid pixel
+        ra, rb = np.random.default_rng(9), np.random.default_rng(9)
+        a, b = fast.sample(ra, k), slow.sample(rb, k)
+        assert np.array_equal(a, b) and a.shape == (3, min(k, len(slow)))
+        assert ra.integers(1 << 30) == rb.integers(1 << 30)  # the same draws consumed

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from perceptlab.person import kernels
 from perceptlab.scratch import Scratch
 
 
@@ -63,6 +64,30 @@ class _ImagePoints:
         return xyz
 
 
+class _CompiledImagePoints(_ImagePoints):
+    """:class:`_ImagePoints` by the compiled loops of :mod:`perceptlab.person.kernels`:
+    the same points from the same draws, without an image of the valid pixels (a pixel
+    is valid where its depth is in (0, ``max_range``))."""
+
+    def __init__(self, u, v, depth: np.ndarray, max_range: float):
+        self.u, self.v, self.depth, self.max_range = u, v, depth, max_range
+        self.count = kernels.count_valid(depth, max_range)
+
+    def sample(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        size = self.depth.size
+        if self.count <= k:
+            xyz = np.empty((3, self.count))
+            kernels.valid_points(np.arange(size), self.depth, self.max_range, self.u, self.v,
+                                 xyz, 0, self.count)  # fmt: skip
+            return xyz
+        xyz, taken = np.empty((3, k)), 0
+        while taken < k:  # as _ImagePoints.sample: the same draws
+            draw = rng.integers(0, size, int(1.1 * (k - taken) * size / self.count) + 32)
+            taken += kernels.valid_points(draw, self.depth, self.max_range, self.u, self.v,
+                                          xyz, taken, k - taken)  # fmt: skip
+        return xyz
+
+
 def _inlier_counts(planes, ext, threshold: float, scratch: Scratch) -> np.ndarray:
     """Points within ``threshold`` of each plane: ``planes`` (c, 4) rows [n, d], ``ext``
     (4, m) columns [p, 1], so one product holds every point's height over every plane."""
@@ -88,6 +113,7 @@ def ransac_ground_plane(
     up_hint=(0.0, -1.0, 0.0),
     max_tilt_deg: float = 30.0,
     scratch: Scratch | None = None,
+    backend: str = "auto",
 ):
     """Fit the ground plane to camera-frame ``points`` (N, 3) by RANSAC; returns (n, d).
 
@@ -100,8 +126,12 @@ def ransac_ground_plane(
     preemptively (Nister 2003): all of them by their inliers (|height| < ``threshold``)
     among the first ``n_preview`` sampled points, the ``n_finalists`` best among all
     ``n_sample``. The winner is refined by least squares on its inliers. ``scratch`` (a
-    caller's stack, reused from call to call) holds the scores when given. ValueError if
-    no plausible plane is found.
+    caller's stack, reused from call to call) holds the scores when given. ``backend``
+    ``"numba"`` runs the candidates and their scores in one compiled loop
+    (:func:`perceptlab.person.kernels.ransac_planes`), ``"numpy"`` in array operations,
+    ``"auto"`` the loop where Numba is installed: the same candidates and counts, with
+    sums of products in another order (planes equal to about 1e-15). ValueError if no
+    plausible plane is found.
     """
     n_pts = len(points)
     if n_pts < 3:
@@ -112,6 +142,19 @@ def ransac_ground_plane(
         xyz = np.asarray(points[rng.choice(n_pts, min(n_sample, n_pts), replace=False)], float).T
     up = np.asarray(up_hint, float) / np.linalg.norm(up_hint)
     cos_tilt = np.cos(np.deg2rad(max_tilt_deg))
+    if backend not in ("auto", "numba", "numpy") or (
+        backend == "numba" and not kernels.available()
+    ):
+        raise ValueError(f"ransac_ground_plane: backend {backend!r} is not 'auto', 'numpy' or "
+                         "'numba' with numba installed")  # fmt: skip
+    if backend == "numba" or (backend == "auto" and kernels.available()):
+        triples = rng.integers(0, xyz.shape[1], (iterations, 3))
+        moments = kernels.ransac_planes(
+            xyz, triples, up, cos_tilt, threshold, n_preview, n_finalists
+        )
+        if moments is None:
+            raise ValueError("ransac_ground_plane: no plausible ground plane among the samples")
+        return _refit(moments, up)
     scratch = scratch if scratch is not None else Scratch()
     with scratch.frame():
         # the points as columns [p, 1]: [n, d] . [p, 1] is the height of p over (n, d)
@@ -138,6 +181,12 @@ def ransac_ground_plane(
         # moments [p, 1] [p, 1]^T summed in one product give the centroid and the scatter
         inliers = ext[:, np.abs(best @ ext) < threshold]
         moments = inliers @ inliers.T
+    return _refit(moments, up)
+
+
+def _refit(moments: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, float]:
+    """The least-squares plane (n, d), n towards ``up``, of points given by their
+    moments [p, 1] [p, 1]^T (4, 4): the centroid and the direction of least scatter."""
     centroid = moments[:3, 3] / moments[3, 3]
     scatter = moments[:3, :3] - np.multiply.outer(centroid, moments[:3, 3])
     n = np.linalg.eigh(scatter)[1][:, 0]

@@ -1,12 +1,16 @@
 """Compiled loops of the region proposer (:mod:`perceptlab.person.proposals`), by Numba.
 
 The numpy proposer makes about twenty passes over the points above the ground, each one
-reading and writing memory; these two loops make one pass over the image and one over
-those points, with the same floating-point operations in the same order (no fused
-multiply-add, no reassociation), so they give the numpy path's proposals bit for bit
-(tested). :func:`available` says whether Numba is installed; the proposer falls back to
-its numpy path when it is not. Each loop is compiled on its first call and cached on
-disk beside this file, so later processes load it instead of compiling it.
+reading and writing memory; these loops make one pass over the image and one over those
+points, with the same floating-point operations in the same order (no fused
+multiply-add, no reassociation), so with a known ground plane they give the numpy path's
+proposals bit for bit (tested). RANSAC's candidates and scores run in one loop too: the
+same candidates and inlier counts, but its sums of products run in another order than
+numpy's matrix products, so its planes agree with numpy's to about 1e-15.
+
+:func:`available` says whether Numba is installed; the proposer falls back to its numpy
+path when it is not. Each loop is compiled on its first call (a few seconds) and cached
+on disk beside this file, so later processes load it instead.
 """
 
 from __future__ import annotations
@@ -18,7 +22,15 @@ try:
 except ImportError:  # the proposer's numpy path runs instead
     numba = None
 
-__all__ = ["available", "pixel_cells", "cluster_points", "cluster_masks"]
+__all__ = [
+    "available",
+    "pixel_cells",
+    "cluster_points",
+    "cluster_masks",
+    "ransac_planes",
+    "count_valid",
+    "valid_points",
+]
 
 
 def available() -> bool:
@@ -112,11 +124,94 @@ def _cluster_masks(rows, cols, start, count, chosen, boxes, offsets, masks):
             masks[offsets[m] + (rows[p] - y0) * w + (cols[p] - x0)] = True
 
 
+def _plane_inliers(plane, xyz, m, threshold):
+    n0, n1, n2, d = plane[0], plane[1], plane[2], plane[3]
+    count = 0
+    for t in range(m):
+        count += abs(n0 * xyz[0, t] + n1 * xyz[1, t] + n2 * xyz[2, t] + d) < threshold
+    return count
+
+
+def _ransac_planes(xyz, triples, up, cos_tilt, threshold, n_preview, n_finalists, planes, moments):
+    # candidates through three points (normal facing up, plausible tilt, camera above),
+    # scored on the first n_preview points, the n_finalists best (ties: the earlier) on
+    # all; the winner's inliers' moments [p, 1] [p, 1]^T. Returns the candidates' number.
+    c = 0
+    for it in range(len(triples)):
+        i0, i1, i2 = triples[it, 0], triples[it, 1], triples[it, 2]
+        a = xyz[:, i1] - xyz[:, i0]
+        b = xyz[:, i2] - xyz[:, i0]
+        n = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                      a[0] * b[1] - a[1] * b[0]])  # fmt: skip
+        norm = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        if not norm > 1e-9:
+            continue
+        n /= norm
+        if up[0] * n[0] + up[1] * n[1] + up[2] * n[2] < 0:
+            n = -n
+        d = -(n[0] * xyz[0, i0] + n[1] * xyz[1, i0] + n[2] * xyz[2, i0])
+        if up[0] * n[0] + up[1] * n[1] + up[2] * n[2] > cos_tilt and d > 0:
+            planes[c, :3], planes[c, 3] = n, d
+            c += 1
+    if c == 0:
+        return 0
+    m = xyz.shape[1]
+    preview = np.empty(c, np.int64)
+    for j in range(c):
+        preview[j] = _plane_inliers(planes[j], xyz, min(n_preview, m), threshold)
+    finalists = np.argsort(-preview, kind="mergesort")[:n_finalists]  # stable
+    best, most = finalists[0], -1
+    for j in finalists:
+        count = _plane_inliers(planes[j], xyz, m, threshold)
+        if count > most:
+            best, most = j, count
+    moments[:] = 0.0
+    n0, n1, n2, d = planes[best, 0], planes[best, 1], planes[best, 2], planes[best, 3]
+    p = np.empty(4)
+    p[3] = 1.0
+    for t in range(m):
+        if abs(n0 * xyz[0, t] + n1 * xyz[1, t] + n2 * xyz[2, t] + d) < threshold:
+            p[:3] = xyz[:, t]
+            for u in range(4):
+                for v in range(4):
+                    moments[u, v] += p[u] * p[v]
+    return c
+
+
+def _count_valid(depth, max_range):
+    # a count per column (at most H: 32 bits), so that the loop over a row is vectorised
+    n = np.zeros(depth.shape[1], np.int32)
+    for r in range(depth.shape[0]):
+        z = depth[r]
+        for c in range(depth.shape[1]):
+            n[c] += (z[c] > 0) & (z[c] < max_range)
+    return n.astype(np.int64).sum()
+
+
+def _valid_points(draw, depth, max_range, u, v, xyz, start, need):
+    # the drawn pixels that have a return, as points depth * (u, v, 1), until ``need``
+    flat, width = depth.ravel(), depth.shape[1]
+    t = start
+    for p in draw:
+        if t == start + need:
+            break
+        z = flat[p]
+        if z > 0 and z < max_range:
+            dz = np.float64(z)
+            xyz[0, t], xyz[1, t], xyz[2, t] = u[p % width] * dz, v[p // width] * dz, dz
+            t += 1
+    return t - start
+
+
 if numba is not None:
     # no fastmath: the loops must round exactly as numpy does
     _pixel_cells_jit = numba.njit(cache=True, nogil=True)(_pixel_cells)
     _cluster_points_jit = numba.njit(cache=True, nogil=True)(_cluster_points)
     _cluster_masks_jit = numba.njit(cache=True, nogil=True)(_cluster_masks)
+    _plane_inliers = numba.njit(cache=True, nogil=True)(_plane_inliers)
+    _ransac_planes_jit = numba.njit(cache=True, nogil=True)(_ransac_planes)
+    _count_valid_jit = numba.njit(cache=True, nogil=True)(_count_valid)
+    _valid_points_jit = numba.njit(cache=True, nogil=True)(_valid_points)
 
 
 def _require() -> None:
@@ -179,3 +274,32 @@ def cluster_masks(rows, cols, start, count, chosen, boxes):
     _cluster_masks_jit(rows, cols, start, count, chosen, boxes, offsets, buffer)
     shapes = zip(offsets.tolist(), heights.tolist(), widths.tolist())
     return [buffer[o : o + h * w].reshape(h, w) for o, h, w in shapes]
+
+
+def ransac_planes(xyz, triples, up, cos_tilt, threshold, n_preview, n_finalists):
+    """The RANSAC of :func:`perceptlab.person.ground.ransac_ground_plane` after its sample,
+    in one loop: ``xyz`` (3, m) float64 points, ``triples`` (iterations, 3) the indices of
+    each candidate's three points. Returns the winning plane [n, d] (4,) and its inliers'
+    moments [p, 1] [p, 1]^T (4, 4), or None when no candidate is plausible."""
+    _require()
+    planes, moments = np.empty((len(triples), 4)), np.empty((4, 4))
+    xyz = np.ascontiguousarray(xyz, np.float64)
+    found = _ransac_planes_jit(xyz, np.ascontiguousarray(triples), np.asarray(up, np.float64),
+                               float(cos_tilt), float(threshold), int(n_preview),
+                               int(n_finalists), planes, moments)  # fmt: skip
+    return None if found == 0 else moments
+
+
+def count_valid(depth, max_range) -> int:
+    """Pixels of ``depth`` (H, W) float32 with a return: in (0, ``max_range``)."""
+    _require()
+    return int(_count_valid_jit(depth, np.float32(max_range)))
+
+
+def valid_points(draw, depth, max_range, u, v, xyz, start, need) -> int:
+    """Writes the pixels of ``draw`` (flat indices, in order) that have a return, as
+    camera-frame points ``depth * (u[col], v[row], 1)``, into the columns of ``xyz`` (3, m)
+    from ``start`` on, at most ``need`` of them; returns how many it wrote."""
+    _require()
+    return int(_valid_points_jit(draw, depth, np.float32(max_range), u, v, xyz, int(start),
+                                 int(need)))  # fmt: skip

@@ -22,7 +22,13 @@ import cv2
 import numpy as np
 
 from perceptlab.person import kernels
-from perceptlab.person.ground import _cross3, _ImagePoints, plane_from_pose, ransac_ground_plane
+from perceptlab.person.ground import (
+    _CompiledImagePoints,
+    _cross3,
+    _ImagePoints,
+    plane_from_pose,
+    ransac_ground_plane,
+)
 from perceptlab.scratch import Scratch
 from perceptlab.sim import PinholeCamera
 
@@ -123,8 +129,9 @@ class RegionProposer:
 
     ``backend`` says what runs the passes over the points: ``"numba"`` the compiled
     loops of :mod:`perceptlab.person.kernels`, ``"numpy"`` whole-array numpy operations,
-    ``"auto"`` (default) the loops where Numba is installed; both give the same
-    proposals bit for bit, and ``backend_used`` says which ran.
+    ``"auto"`` (default) the loops where Numba is installed; ``backend_used`` says which
+    ran. With a known plane both give the same proposals bit for bit; RANSAC's planes
+    agree to about 1e-15 (its sums of products run in another order).
 
     A proposer writes each frame's arrays into memory it keeps (a
     :class:`~perceptlab.scratch.Scratch` stack), so a frame allocates little: one proposer
@@ -189,16 +196,21 @@ class RegionProposer:
             valid &= np.less(depth, self.max_range, out=ws.empty(depth.shape, bool))
         return valid
 
-    def _ransac(self, depth, valid) -> tuple[np.ndarray, float]:
+    def _ransac(self, depth, valid=None) -> tuple[np.ndarray, float]:
+        """RANSAC's ground plane of a checked ``depth``; ``valid``: its valid pixels, which
+        the numpy path needs (computed when None)."""
         u, v = self._pixel_rays()
         rng = np.random.default_rng(self.seed)
-        return ransac_ground_plane(_ImagePoints(u, v, depth, valid), rng, scratch=self._scratch)
+        if self.backend_used == "numba":
+            points = _CompiledImagePoints(u, v, depth, self.max_range)
+        else:
+            points = _ImagePoints(u, v, depth, self._valid(depth) if valid is None else valid)
+        return ransac_ground_plane(points, rng, scratch=self._scratch, backend=self.backend_used)
 
     def ground_plane(self, depth: np.ndarray) -> tuple[np.ndarray, float]:
         """The ground plane (n, d) that ``propose`` estimates by RANSAC for this frame."""
         with self._scratch.frame():
-            depth = self._checked(depth)
-            return self._ransac(depth, self._valid(depth))
+            return self._ransac(self._checked(depth))
 
     def propose(self, depth: np.ndarray, plane=None, *, return_labels: bool = False):
         """Region proposals of one depth frame (H, W) in metres; see the module docstring.
@@ -210,7 +222,7 @@ class RegionProposer:
             depth = self._checked(depth)
             valid = None
             if plane is None:
-                valid = self._valid(depth)
+                valid = None if self.backend_used == "numba" else self._valid(depth)
                 plane = self._ransac(depth, valid)
             n, d = plane
             n = np.asarray(n, float)
