@@ -133,6 +133,13 @@ def ransac_ground_plane(
     sums of products in another order (planes equal to about 1e-15). ValueError if no
     plausible plane is found.
     """
+    if backend not in ("auto", "numba", "numpy") or (
+        backend == "numba" and not kernels.available()
+    ):
+        raise ValueError(
+            f"ransac_ground_plane: backend {backend!r} is not 'auto', 'numpy' or 'numba' "
+            "with numba installed"
+        )
     n_pts = len(points)
     if n_pts < 3:
         raise ValueError(f"ransac_ground_plane: need at least 3 points, got {n_pts}")
@@ -142,11 +149,6 @@ def ransac_ground_plane(
         xyz = np.asarray(points[rng.choice(n_pts, min(n_sample, n_pts), replace=False)], float).T
     up = np.asarray(up_hint, float) / np.linalg.norm(up_hint)
     cos_tilt = np.cos(np.deg2rad(max_tilt_deg))
-    if backend not in ("auto", "numba", "numpy") or (
-        backend == "numba" and not kernels.available()
-    ):
-        raise ValueError(f"ransac_ground_plane: backend {backend!r} is not 'auto', 'numpy' or "
-                         "'numba' with numba installed")  # fmt: skip
     if backend == "numba" or (backend == "auto" and kernels.available()):
         triples = rng.integers(0, xyz.shape[1], (iterations, 3))
         moments = kernels.ransac_planes(
