@@ -65,9 +65,20 @@ class Proposal:
         return np.where(self.mask, depth[y0:y1, x0:x1], 0).astype(depth.dtype)
 
 
+def _ray_terms(u: np.ndarray, v: np.ndarray, a: np.ndarray):
+    """A pixel's ray ``(u, v, 1)`` dotted with ``a`` (3,) or with each column of ``a``
+    (3, m) is a column's term plus a row's: ``(u * a[0] (W,) or (m, W), v * a[1] + a[2]
+    (H,) or (m, H))``. Both proposer paths add these same terms, which keeps them equal."""
+    a = np.asarray(a)
+    if a.ndim == 1:
+        return u * a[0], v * a[1] + a[2]
+    return np.multiply.outer(a[0], u), np.multiply.outer(a[1], v) + a[2][:, None]
+
+
 def _ray_dot(u: np.ndarray, v: np.ndarray, a: np.ndarray, out=None) -> np.ndarray:
     """(H, W) dot products of every pixel's ray ``(u, v, 1)`` with the 3-vector ``a``."""
-    return np.add((u * a[0])[None, :], (v * a[1] + a[2])[:, None], out=out)
+    col, row = _ray_terms(u, v, a)
+    return np.add(col[None, :], row[:, None], out=out)
 
 
 def _grid_clusters(counts: np.ndarray, structure: np.ndarray, min_cell_points: int):
@@ -234,10 +245,10 @@ class RegionProposer:
             if not return_labels:
                 return props
             valid = self._valid(depth) if valid is None else valid
+            heights = self._heights(depth, n, d)
             labels = label_points(
-                self._heights(depth, n, d), valid, ground_tol=self.ground_tol,
-                fixed_height=self.fixed_height,
-            )  # fmt: skip
+                heights, valid, ground_tol=self.ground_tol, fixed_height=self.fixed_height
+            )
             points, count = clusters.pixels, clusters.count
             cluster_image = np.zeros(depth.shape, np.int32)
             cluster_image.ravel()[points] = np.repeat(np.arange(len(count), dtype=np.int32), count)
@@ -279,9 +290,7 @@ class RegionProposer:
         image (heights, cells, histogram), one over the points above the ground."""
         e1, e2, grid = self._plane_axes(n)
         u, v = self._pixel_rays()
-        h_terms = (u * n[0], v * n[1] + n[2])  # the terms of _ray_dot
-        a_terms = (np.multiply.outer([e1[0], e2[0]], u),
-                   np.multiply.outer([e1[1], e2[1]], v) + [[e1[2]], [e2[2]]])  # fmt: skip
+        h_terms, a_terms = _ray_terms(u, v, n), _ray_terms(u, v, np.stack([e1, e2], 1))
         ws, size = self._scratch, depth.size
         points = [ws.empty(size, t) for t in (np.int32, np.int32, np.int32, np.float64)]
         hist = ws.empty((2, grid[0] + 1, grid[1] + 1), np.int64)
@@ -335,9 +344,8 @@ class RegionProposer:
             # with an axis is a column's term plus a row's (the same sums as _ray_dot)
             ij = ws.empty((2, k), np.int32)
             with ws.frame():
-                col_terms = np.multiply.outer([e1[0], e2[0]], u)
+                col_terms, row_terms = _ray_terms(u, v, np.stack([e1, e2], 1))
                 a = np.take(col_terms, cols, axis=1, mode="clip", out=ws.empty((2, k)))
-                row_terms = np.multiply.outer([e1[1], e2[1]], v) + [[e1[2]], [e2[2]]]
                 with ws.frame():
                     a += np.take(row_terms, rows, axis=1, mode="clip", out=ws.empty((2, k)))
                 with ws.frame():
